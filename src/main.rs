@@ -1,1 +1,44 @@
-fn main() {}
+//! `tpm`: the command-line front end. It parses arguments and calls the library crates; every
+//! error becomes one readable message on stderr and an exit code (2 for bad input).
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "tpm", version, about = "Task Priority Matrix control of a redundant arm")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Forward kinematics and point Jacobians of a URDF robot at one configuration.
+    Kinematics(cli::kinematics::Args),
+    /// Solve a prioritized stack of linear tasks read from a JSON file.
+    Solve(cli::solve::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let result = match cli.command {
+        Command::Kinematics(args) => cli::kinematics::main(args),
+        Command::Solve(args) => cli::solve::main(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", e.message);
+            ExitCode::from(e.code)
+        }
+    }
+}
