@@ -2,7 +2,9 @@
 //! and joints (origin, axis, limits). `Chain` is built from it; `sim` reads the geometry and
 //! inertias from it to build the physics arm.
 
-use nalgebra::{Isometry3, Matrix3, Unit, Vector3};
+use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
+use roxmltree::{Document, Node};
+use std::path::{Path, PathBuf};
 
 /// A whole URDF `<robot>`, links and joints in document order.
 #[derive(Clone, Debug)]
@@ -39,12 +41,25 @@ pub struct Geometry {
 /// URDF shapes. Cylinders and capsules have their axis along the local z axis (URDF convention).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Shape {
-    Box { size: Vector3<f64> },
-    Cylinder { radius: f64, length: f64 },
-    Sphere { radius: f64 },
+    Box {
+        size: Vector3<f64>,
+    },
+    Cylinder {
+        radius: f64,
+        length: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
     /// `<capsule radius length>`: not in the URDF spec, but common (length of the cylinder part).
-    Capsule { radius: f64, length: f64 },
-    Mesh { filename: String, scale: Vector3<f64> },
+    Capsule {
+        radius: f64,
+        length: f64,
+    },
+    Mesh {
+        filename: String,
+        scale: Vector3<f64>,
+    },
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -75,4 +90,583 @@ pub struct Limit {
     pub upper: f64,
     pub effort: f64,
     pub velocity: f64,
+}
+
+impl Robot {
+    /// Links that are no joint's child (a well-formed URDF has exactly one: the root).
+    pub fn root_links(&self) -> Vec<&str> {
+        self.links
+            .iter()
+            .filter(|l| !self.joints.iter().any(|j| j.child == l.name))
+            .map(|l| l.name.as_str())
+            .collect()
+    }
+
+    /// Links that are no joint's parent.
+    pub fn leaf_links(&self) -> Vec<&str> {
+        self.links
+            .iter()
+            .filter(|l| !self.joints.iter().any(|j| j.parent == l.name))
+            .map(|l| l.name.as_str())
+            .collect()
+    }
+
+    pub fn link(&self, name: &str) -> Option<&Link> {
+        self.links.iter().find(|l| l.name == name)
+    }
+}
+
+/// Why a URDF could not be read. Positions are 1-based line and column in the text.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum UrdfError {
+    #[error("cannot read {}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    InFile {
+        path: PathBuf,
+        source: Box<UrdfError>,
+    },
+    #[error("line {line}, column {column}: malformed XML: {message}")]
+    Xml {
+        line: u32,
+        column: u32,
+        message: String,
+    },
+    #[error("line {line}, column {column}: <{element}>: expected {expected}")]
+    Invalid {
+        line: u32,
+        column: u32,
+        element: String,
+        expected: String,
+    },
+    #[error(
+        "line {line}, column {column}: joint `{joint}` has type `{kind}`, which is not supported \
+         (expected revolute, continuous, prismatic or fixed)"
+    )]
+    UnsupportedJoint {
+        line: u32,
+        column: u32,
+        joint: String,
+        kind: String,
+    },
+}
+
+impl UrdfError {
+    /// 1-based (line, column) of the offending element, if the error has one.
+    pub fn position(&self) -> Option<(u32, u32)> {
+        match self {
+            Self::Xml { line, column, .. }
+            | Self::Invalid { line, column, .. }
+            | Self::UnsupportedJoint { line, column, .. } => Some((*line, *column)),
+            Self::InFile { source, .. } => source.position(),
+            Self::Io { .. } => None,
+        }
+    }
+}
+
+/// Reads and parses a URDF file; every error names the file.
+pub fn load_urdf(path: &Path) -> Result<Robot, UrdfError> {
+    let text = std::fs::read_to_string(path).map_err(|source| UrdfError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_urdf(&text).map_err(|e| UrdfError::InFile {
+        path: path.to_path_buf(),
+        source: Box::new(e),
+    })
+}
+
+/// Parses the text of a URDF `<robot>`. Unknown elements are ignored (as ROS does); what the
+/// model needs is checked: numbers are finite, names are unique, joints name existing links,
+/// every link has at most one parent joint, joint axes are non-zero.
+pub fn parse_urdf(text: &str) -> Result<Robot, UrdfError> {
+    let doc = Document::parse(text).map_err(|e| {
+        let pos = e.pos();
+        UrdfError::Xml {
+            line: pos.row,
+            column: pos.col,
+            message: e.to_string(),
+        }
+    })?;
+    let p = Parser { doc: &doc };
+    let root = doc.root_element();
+    if root.tag_name().name() != "robot" {
+        return Err(p.invalid(root, "a <robot> root element"));
+    }
+    let name = root.attribute("name").unwrap_or_default().to_string();
+    let mut links: Vec<Link> = Vec::new();
+    let mut joints: Vec<Joint> = Vec::new();
+    for node in root.children().filter(Node::is_element) {
+        match node.tag_name().name() {
+            "link" => {
+                let link = p.link(node)?;
+                if links.iter().any(|l| l.name == link.name) {
+                    return Err(p.invalid(
+                        node,
+                        &format!("a unique link name, `{}` is already used", link.name),
+                    ));
+                }
+                links.push(link);
+            }
+            "joint" => {
+                let joint = p.joint(node)?;
+                if joints.iter().any(|j| j.name == joint.name) {
+                    return Err(p.invalid(
+                        node,
+                        &format!("a unique joint name, `{}` is already used", joint.name),
+                    ));
+                }
+                joints.push(joint);
+            }
+            _ => {}
+        }
+    }
+    // Link references are checked after all links are known (URDF allows any order).
+    let joint_nodes: Vec<Node> = root
+        .children()
+        .filter(|n| n.is_element() && n.tag_name().name() == "joint")
+        .collect();
+    for (joint, node) in joints.iter().zip(&joint_nodes) {
+        for (role, link) in [("parent", &joint.parent), ("child", &joint.child)] {
+            if !links.iter().any(|l| &l.name == link) {
+                return Err(p.invalid(
+                    *node,
+                    &format!("a {role} link defined in the file, found no link `{link}`"),
+                ));
+            }
+        }
+        if joint.parent == joint.child {
+            return Err(p.invalid(*node, "different parent and child links"));
+        }
+        if let Some(other) = joints
+            .iter()
+            .find(|o| o.child == joint.child && o.name != joint.name)
+        {
+            return Err(p.invalid(
+                *node,
+                &format!(
+                    "one parent joint per link, but link `{}` is also the child of joint `{}`",
+                    joint.child, other.name
+                ),
+            ));
+        }
+    }
+    Ok(Robot {
+        name,
+        links,
+        joints,
+    })
+}
+
+struct Parser<'a, 'input> {
+    doc: &'a Document<'input>,
+}
+
+impl Parser<'_, '_> {
+    fn pos(&self, node: Node) -> (u32, u32) {
+        let pos = self.doc.text_pos_at(node.range().start);
+        (pos.row, pos.col)
+    }
+
+    fn invalid(&self, node: Node, expected: &str) -> UrdfError {
+        let (line, column) = self.pos(node);
+        UrdfError::Invalid {
+            line,
+            column,
+            element: node.tag_name().name().to_string(),
+            expected: expected.to_string(),
+        }
+    }
+
+    fn child<'a, 'input>(&self, node: Node<'a, 'input>, tag: &str) -> Option<Node<'a, 'input>> {
+        node.children()
+            .find(|n| n.is_element() && n.tag_name().name() == tag)
+    }
+
+    fn attr<'a>(&self, node: Node<'a, '_>, name: &str) -> Result<&'a str, UrdfError> {
+        node.attribute(name)
+            .ok_or_else(|| self.invalid(node, &format!("attribute `{name}`")))
+    }
+
+    fn number(&self, node: Node, name: &str) -> Result<f64, UrdfError> {
+        let text = self.attr(node, name)?;
+        parse_finite(text).ok_or_else(|| {
+            self.invalid(
+                node,
+                &format!("a finite number in `{name}`, found `{text}`"),
+            )
+        })
+    }
+
+    fn number_or(&self, node: Node, name: &str, default: f64) -> Result<f64, UrdfError> {
+        if node.attribute(name).is_some() {
+            self.number(node, name)
+        } else {
+            Ok(default)
+        }
+    }
+
+    fn vector3(&self, node: Node, name: &str) -> Result<Vector3<f64>, UrdfError> {
+        let text = self.attr(node, name)?;
+        let values: Vec<Option<f64>> = text.split_whitespace().map(parse_finite).collect();
+        match values[..] {
+            [Some(x), Some(y), Some(z)] => Ok(Vector3::new(x, y, z)),
+            _ => Err(self.invalid(
+                node,
+                &format!("three finite numbers in `{name}`, found `{text}`"),
+            )),
+        }
+    }
+
+    fn vector3_or(
+        &self,
+        node: Node,
+        name: &str,
+        default: Vector3<f64>,
+    ) -> Result<Vector3<f64>, UrdfError> {
+        if node.attribute(name).is_some() {
+            self.vector3(node, name)
+        } else {
+            Ok(default)
+        }
+    }
+
+    /// `<origin xyz rpy>` child of `node`; identity if absent. rpy are fixed-axis roll, pitch,
+    /// yaw: R = Rz(yaw) Ry(pitch) Rx(roll).
+    fn origin(&self, node: Node) -> Result<Isometry3<f64>, UrdfError> {
+        let Some(origin) = self.child(node, "origin") else {
+            return Ok(Isometry3::identity());
+        };
+        let xyz = self.vector3_or(origin, "xyz", Vector3::zeros())?;
+        let rpy = self.vector3_or(origin, "rpy", Vector3::zeros())?;
+        Ok(Isometry3::from_parts(
+            Translation3::from(xyz),
+            UnitQuaternion::from_euler_angles(rpy.x, rpy.y, rpy.z),
+        ))
+    }
+
+    fn link(&self, node: Node) -> Result<Link, UrdfError> {
+        let name = self.attr(node, "name")?.to_string();
+        let inertial = match self.child(node, "inertial") {
+            Some(n) => Some(self.inertial(n)?),
+            None => None,
+        };
+        let mut collisions = Vec::new();
+        let mut visuals = Vec::new();
+        for child in node.children().filter(Node::is_element) {
+            match child.tag_name().name() {
+                "collision" => collisions.push(self.geometry(child)?),
+                "visual" => visuals.push(self.geometry(child)?),
+                _ => {}
+            }
+        }
+        Ok(Link {
+            name,
+            inertial,
+            collisions,
+            visuals,
+        })
+    }
+
+    fn inertial(&self, node: Node) -> Result<Inertial, UrdfError> {
+        let origin = self.origin(node)?;
+        let mass_node = self
+            .child(node, "mass")
+            .ok_or_else(|| self.invalid(node, "a <mass value> child"))?;
+        let mass = self.number(mass_node, "value")?;
+        if mass < 0.0 {
+            return Err(self.invalid(mass_node, "a non-negative mass"));
+        }
+        let i = self
+            .child(node, "inertia")
+            .ok_or_else(|| self.invalid(node, "an <inertia ixx ixy ixz iyy iyz izz> child"))?;
+        let [ixx, ixy, ixz, iyy, iyz, izz] = [
+            self.number(i, "ixx")?,
+            self.number_or(i, "ixy", 0.0)?,
+            self.number_or(i, "ixz", 0.0)?,
+            self.number(i, "iyy")?,
+            self.number_or(i, "iyz", 0.0)?,
+            self.number(i, "izz")?,
+        ];
+        Ok(Inertial {
+            origin,
+            mass,
+            inertia: Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz),
+        })
+    }
+
+    fn geometry(&self, node: Node) -> Result<Geometry, UrdfError> {
+        let origin = self.origin(node)?;
+        let g = self
+            .child(node, "geometry")
+            .ok_or_else(|| self.invalid(node, "a <geometry> child"))?;
+        let shape_node = g.children().find(Node::is_element).ok_or_else(|| {
+            self.invalid(
+                g,
+                "a <box>, <cylinder>, <sphere>, <capsule> or <mesh> child",
+            )
+        })?;
+        let positive = |name: &str| -> Result<f64, UrdfError> {
+            let v = self.number(shape_node, name)?;
+            if v > 0.0 {
+                Ok(v)
+            } else {
+                Err(self.invalid(shape_node, &format!("a positive `{name}`, found {v}")))
+            }
+        };
+        let shape = match shape_node.tag_name().name() {
+            "box" => {
+                let size = self.vector3(shape_node, "size")?;
+                if size.iter().any(|&s| s <= 0.0) {
+                    return Err(self.invalid(shape_node, "three positive sizes in `size`"));
+                }
+                Shape::Box { size }
+            }
+            "cylinder" => Shape::Cylinder {
+                radius: positive("radius")?,
+                length: positive("length")?,
+            },
+            "capsule" => Shape::Capsule {
+                radius: positive("radius")?,
+                length: positive("length")?,
+            },
+            "sphere" => Shape::Sphere {
+                radius: positive("radius")?,
+            },
+            "mesh" => Shape::Mesh {
+                filename: self.attr(shape_node, "filename")?.to_string(),
+                scale: self.vector3_or(shape_node, "scale", Vector3::repeat(1.0))?,
+            },
+            _ => {
+                return Err(self.invalid(
+                    shape_node,
+                    "a <box>, <cylinder>, <sphere>, <capsule> or <mesh> shape",
+                ));
+            }
+        };
+        Ok(Geometry { origin, shape })
+    }
+
+    fn joint(&self, node: Node) -> Result<Joint, UrdfError> {
+        let name = self.attr(node, "name")?.to_string();
+        let kind_text = self.attr(node, "type")?;
+        let kind = match kind_text {
+            "revolute" => JointKind::Revolute,
+            "continuous" => JointKind::Continuous,
+            "prismatic" => JointKind::Prismatic,
+            "fixed" => JointKind::Fixed,
+            "floating" | "planar" => {
+                let (line, column) = self.pos(node);
+                return Err(UrdfError::UnsupportedJoint {
+                    line,
+                    column,
+                    joint: name,
+                    kind: kind_text.to_string(),
+                });
+            }
+            _ => {
+                return Err(self.invalid(
+                    node,
+                    &format!(
+                        "type revolute, continuous, prismatic or fixed for joint `{name}`, found `{kind_text}`"
+                    ),
+                ));
+            }
+        };
+        let link_of = |tag: &str| -> Result<String, UrdfError> {
+            let n = self
+                .child(node, tag)
+                .ok_or_else(|| self.invalid(node, &format!("a <{tag} link> child")))?;
+            Ok(self.attr(n, "link")?.to_string())
+        };
+        let parent = link_of("parent")?;
+        let child = link_of("child")?;
+        let origin = self.origin(node)?;
+        let axis = match self.child(node, "axis") {
+            Some(a) => {
+                let v = self.vector3(a, "xyz")?;
+                Unit::try_new(v, 1e-9).ok_or_else(|| self.invalid(a, "a non-zero axis in `xyz`"))?
+            }
+            None => Vector3::x_axis(),
+        };
+        let limit = match self.child(node, "limit") {
+            Some(l) => {
+                let (lower, upper) = if kind == JointKind::Continuous {
+                    (f64::NEG_INFINITY, f64::INFINITY)
+                } else {
+                    (
+                        self.number_or(l, "lower", 0.0)?,
+                        self.number_or(l, "upper", 0.0)?,
+                    )
+                };
+                if lower > upper {
+                    return Err(self.invalid(l, "lower <= upper"));
+                }
+                Some(Limit {
+                    lower,
+                    upper,
+                    effort: self.number_or(l, "effort", f64::INFINITY)?,
+                    velocity: self.number_or(l, "velocity", f64::INFINITY)?,
+                })
+            }
+            None => None,
+        };
+        Ok(Joint {
+            name,
+            kind,
+            parent,
+            child,
+            origin,
+            axis,
+            limit,
+        })
+    }
+}
+
+fn parse_finite(text: &str) -> Option<f64> {
+    text.trim().parse::<f64>().ok().filter(|v| v.is_finite())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LWR4: &str = include_str!("../../../robots/lwr4.urdf");
+
+    fn two_links(joint: &str) -> String {
+        format!(
+            "<robot name=\"r\">\n  <link name=\"a\"/>\n  <link name=\"b\"/>\n{joint}\n</robot>\n"
+        )
+    }
+
+    #[test]
+    fn lwr4_has_seven_revolute_joints_and_a_fixed_flange() {
+        let robot = parse_urdf(LWR4).unwrap();
+        let kinds: Vec<JointKind> = robot.joints.iter().map(|j| j.kind).collect();
+        assert_eq!(kinds[..7], [JointKind::Revolute; 7]);
+        assert_eq!(kinds[7], JointKind::Fixed);
+        assert_eq!(robot.root_links(), ["link_0"]);
+        assert_eq!(robot.leaf_links(), ["flange"]);
+        let mass: f64 = robot
+            .links
+            .iter()
+            .filter_map(|l| l.inertial.as_ref())
+            .map(|i| i.mass)
+            .sum();
+        assert!((mass - 16.0).abs() < 0.5, "total mass {mass}");
+        for link in robot.links.iter().filter(|l| l.name != "flange") {
+            assert!(
+                !link.collisions.is_empty(),
+                "{} has no collision geometry",
+                link.name
+            );
+        }
+    }
+
+    #[test]
+    fn lwr4_limits_are_the_lwr4_ones_in_radians() {
+        let robot = parse_urdf(LWR4).unwrap();
+        let deg = [170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 170.0];
+        let vel_deg = [110.0, 110.0, 128.0, 128.0, 204.0, 184.0, 184.0];
+        for (i, j) in robot.joints.iter().take(7).enumerate() {
+            let l = j.limit.unwrap();
+            assert!((l.upper - f64::to_radians(deg[i])).abs() < 1e-15);
+            assert_eq!(l.lower, -l.upper);
+            assert!((l.velocity - f64::to_radians(vel_deg[i])).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn rpy_is_fixed_axis_roll_then_pitch_then_yaw() {
+        let text = two_links(
+            r#"<joint name="j" type="fixed"><parent link="a"/><child link="b"/>
+               <origin xyz="1 2 3" rpy="0.3 -0.2 0.7"/></joint>"#,
+        );
+        let robot = parse_urdf(&text).unwrap();
+        let r = robot.joints[0].origin.rotation.to_rotation_matrix();
+        let expected = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), 0.7)
+            * nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), -0.2)
+            * nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), 0.3);
+        assert!((r.matrix() - expected.matrix()).norm() < 1e-15);
+        assert_eq!(
+            robot.joints[0].origin.translation.vector,
+            Vector3::new(1.0, 2.0, 3.0)
+        );
+        assert_eq!(robot.joints[0].axis, Vector3::x_axis());
+    }
+
+    #[test]
+    fn malformed_xml_reports_line_and_column() {
+        let err = parse_urdf("<robot name=\"r\">\n  <link name=\"a\">\n</robot>").unwrap_err();
+        assert!(matches!(err, UrdfError::Xml { line: 3, .. }), "{err}");
+    }
+
+    #[test]
+    fn floating_and_planar_joints_are_errors_naming_joint_and_line() {
+        for kind in ["floating", "planar"] {
+            let text = two_links(&format!(
+                "  <joint name=\"free\" type=\"{kind}\"><parent link=\"a\"/><child link=\"b\"/></joint>"
+            ));
+            let err = parse_urdf(&text).unwrap_err();
+            match &err {
+                UrdfError::UnsupportedJoint {
+                    line,
+                    joint,
+                    kind: k,
+                    ..
+                } => {
+                    assert_eq!((*line, joint.as_str(), k.as_str()), (4, "free", kind));
+                }
+                other => panic!("unexpected {other}"),
+            }
+            assert!(err.to_string().contains("line 4"), "{err}");
+        }
+    }
+
+    #[test]
+    fn bad_number_names_attribute_and_position() {
+        let text = two_links(
+            "  <joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/>\n    <origin xyz=\"0 0 x\"/></joint>",
+        );
+        let err = parse_urdf(&text).unwrap_err();
+        assert_eq!(err.position(), Some((5, 5)), "{err}");
+        assert!(err.to_string().contains("xyz"), "{err}");
+    }
+
+    #[test]
+    fn joint_naming_an_unknown_link_is_an_error() {
+        let text = two_links(
+            "  <joint name=\"j\" type=\"fixed\"><parent link=\"a\"/><child link=\"c\"/></joint>",
+        );
+        let err = parse_urdf(&text).unwrap_err();
+        assert!(err.to_string().contains("`c`"), "{err}");
+    }
+
+    #[test]
+    fn link_with_two_parent_joints_is_an_error() {
+        let text = "<robot name=\"r\"><link name=\"a\"/><link name=\"b\"/><link name=\"c\"/>\
+            <joint name=\"j1\" type=\"fixed\"><parent link=\"a\"/><child link=\"c\"/></joint>\
+            <joint name=\"j2\" type=\"fixed\"><parent link=\"b\"/><child link=\"c\"/></joint></robot>";
+        let err = parse_urdf(text).unwrap_err();
+        assert!(err.to_string().contains("also the child"), "{err}");
+    }
+
+    #[test]
+    fn zero_axis_is_an_error() {
+        let text = two_links(
+            "  <joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/><axis xyz=\"0 0 0\"/></joint>",
+        );
+        assert!(parse_urdf(&text).is_err());
+    }
+
+    #[test]
+    fn load_urdf_errors_name_the_file() {
+        let missing = Path::new("/nonexistent/robot.urdf");
+        let err = load_urdf(missing).unwrap_err();
+        assert!(err.to_string().contains("/nonexistent/robot.urdf"), "{err}");
+    }
 }
