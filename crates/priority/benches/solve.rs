@@ -1,0 +1,59 @@
+//! TPM against Siciliano–Slotine, same damping (the default), same inputs:
+//! `cargo bench -p priority --bench solve`.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use priority::{Damping, Solver, SolverKind, Stack};
+use std::hint::black_box;
+
+/// A deterministic pseudo-random stack (SplitMix64, entries uniform in [-1, 1)).
+fn stack(n: usize, dims: &[usize], seed: u64) -> Stack {
+    let mut state = seed;
+    let mut next = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let m: usize = dims.iter().sum();
+    let mut s = Stack::new(n, m, dims.len());
+    for &d in dims {
+        let (mut a, mut b) = s.push_rows(d).unwrap();
+        a.iter_mut().for_each(|v| *v = next());
+        b.iter_mut().for_each(|v| *v = next());
+    }
+    s
+}
+
+fn bench(c: &mut Criterion) {
+    let damping = Damping::default();
+    let cases: [(&str, usize, &[usize]); 4] = [
+        ("seed 3,1,1,1 n7", 7, &[3, 1, 1, 1]),
+        ("full 3,1,1,1,1 n7", 7, &[3, 1, 1, 1, 1]),
+        ("over-full 6,1,1,1 n7", 7, &[6, 1, 1, 1]),
+        ("large 5x3 n30", 30, &[3, 3, 3, 3, 3]),
+    ];
+    for (name, n, dims) in cases {
+        let s = stack(n, dims, 7);
+        let mut solver = Solver::new(n, s.rows(), s.len());
+        let mut group = c.benchmark_group(name);
+        for (label, kind) in [
+            ("tpm", SolverKind::Tpm),
+            ("ss", SolverKind::SicilianoSlotine),
+        ] {
+            group.bench_function(label, |bch| {
+                bch.iter(|| {
+                    let sol = solver
+                        .solve(kind, black_box(&s), black_box(&damping))
+                        .unwrap();
+                    black_box(sol.x()[0])
+                })
+            });
+        }
+        group.finish();
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,297 @@
+use crate::{Damping, PriorityError, Stack};
+use nalgebra::{DMatrix, DMatrixView, DVector, DVectorView};
+
+/// Which solution of the stack to compute.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SolverKind {
+    /// Task Priority Matrix (§1.3): `x = A^# F b`, eq. (2).
+    Tpm,
+    /// Siciliano–Slotine recursive null-space projection (§1.2).
+    SicilianoSlotine,
+    /// The unprioritized `x = A^# b` (§1.3), with the damping applied to `A` as one block.
+    Pinv,
+}
+
+/// How a task relates to the tasks above it, from the numerical rank of its pivot block
+/// `R_kk` (TPM, Pinv) or of its projection `A_k P_{k-1}` (Siciliano–Slotine).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TaskState {
+    /// Full rank `m_k`: the task can be met whatever the higher tasks ask.
+    Independent,
+    /// Rank between 1 and `m_k - 1`: partly dependent on higher tasks (or on its own rows).
+    Partial,
+    /// Rank 0: every row is a combination of higher tasks' rows.
+    Dependent,
+}
+
+impl TaskState {
+    fn from_rank(rank: usize, m_k: usize) -> Self {
+        match rank {
+            0 => TaskState::Dependent,
+            r if r >= m_k => TaskState::Independent,
+            _ => TaskState::Partial,
+        }
+    }
+}
+
+/// The result of [`Solver::solve`]: the solution and its introspection, stored in the solver.
+#[derive(Clone, Debug)]
+pub struct Solution {
+    pub(crate) kind: SolverKind,
+    pub(crate) m: usize,
+    pub(crate) x: DVector<f64>,
+    pub(crate) residuals: Vec<f64>,
+    pub(crate) has_f: bool,
+    pub(crate) f: DMatrix<f64>,
+    pub(crate) states: Vec<TaskState>,
+    pub(crate) ranks: Vec<usize>,
+    pub(crate) sigma: Vec<f64>,
+    pub(crate) starts: Vec<usize>,
+}
+
+impl Solution {
+    pub fn kind(&self) -> SolverKind {
+        self.kind
+    }
+    /// The joint-space solution `x` (length n).
+    pub fn x(&self) -> DVectorView<'_, f64> {
+        self.x.rows(0, self.x.len())
+    }
+    /// `||A_k x - b_k||` for every task, in stack order.
+    pub fn residuals(&self) -> &[f64] {
+        &self.residuals
+    }
+    /// The `m x m` task priority matrix F (eq. 2); `None` unless the solver was [`SolverKind::Tpm`].
+    pub fn f(&self) -> Option<DMatrixView<'_, f64>> {
+        self.has_f.then(|| self.f.view((0, 0), (self.m, self.m)))
+    }
+    /// Each task's [`TaskState`], in stack order.
+    pub fn states(&self) -> &[TaskState] {
+        &self.states
+    }
+    /// Numerical rank of each task's pivot block (TPM, Pinv) or projected task (SS).
+    pub fn ranks(&self) -> &[usize] {
+        &self.ranks
+    }
+    /// Singular values of task k's pivot block `R_kk` (TPM, Pinv) or of `A_k P_{k-1}` (SS), in
+    /// no particular order; the states come from these and the rank tolerance.
+    pub fn singular_values(&self, k: usize) -> &[f64] {
+        &self.sigma[self.starts[k]..self.starts[k + 1]]
+    }
+    /// Task k's dependency coefficients: the `m_k x (rows above k)` block of F left of its
+    /// diagonal block (§1.3); `None` unless the solver was TPM.
+    pub fn dependency(&self, k: usize) -> Option<DMatrixView<'_, f64>> {
+        let (s, e) = (self.starts[k], self.starts[k + 1]);
+        self.has_f.then(|| self.f.view((s, 0), (e - s, s)))
+    }
+}
+
+/// Preallocated storage of the three algorithms (column-major, leading dimensions as noted).
+#[derive(Clone, Debug)]
+pub(crate) struct Workspace {
+    /// Leading dimension of the m x m buffers (the solver's `max_rows`).
+    pub mr: usize,
+    /// TPM: `Q` (n x m, ld n), initially `A^T`. Pinv: `A^T V`.
+    pub q: Vec<f64>,
+    /// TPM: `R` (m x m, ld max_rows).
+    pub r: Vec<f64>,
+    /// TPM: the Gauss–Jordan iterate (m x m, ld max_rows).
+    pub g: Vec<f64>,
+    /// TPM: `E^T b`, where E is the product of the Gauss–Jordan row operations.
+    pub w: Vec<f64>,
+    /// Jacobi input/output: a pivot block (ld m_k) or `P A_k^T` (n x m_k, ld n).
+    pub blk: Vec<f64>,
+    /// Jacobi rotations (ld m_k).
+    pub v: Vec<f64>,
+    /// TPM: damped pseudo-inverse of the current pivot block (m_k x m_k, ld m_k).
+    pub pk: Vec<f64>,
+    /// TPM: copy of the blocks above the current pivot (ld max_rows).
+    pub c: Vec<f64>,
+    pub coef: Vec<f64>,
+    /// SS: the projector `P_k` (n x n, ld n).
+    pub p: Vec<f64>,
+    pub t1: Vec<f64>,
+    pub t2: Vec<f64>,
+    pub dependent: Vec<bool>,
+}
+
+/// A workspace for solving stacks on `n` joints with up to `max_rows` rows in `max_tasks`
+/// tasks. After [`Solver::new`], [`Solver::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct Solver {
+    n: usize,
+    max_rows: usize,
+    max_tasks: usize,
+    rank_rtol: f64,
+    pub(crate) ws: Workspace,
+    pub(crate) sol: Solution,
+}
+
+/// Default relative rank tolerance: a QR diagonal or singular value at most
+/// `1e-10 * max_i ||row_i(A)||` counts as zero.
+pub const RANK_RTOL: f64 = 1e-10;
+
+impl Solver {
+    pub fn new(n: usize, max_rows: usize, max_tasks: usize) -> Solver {
+        let mr = max_rows.max(1);
+        let big = n.max(mr);
+        let ws = Workspace {
+            mr,
+            q: vec![0.0; n * mr],
+            r: vec![0.0; mr * mr],
+            g: vec![0.0; mr * mr],
+            w: vec![0.0; mr],
+            blk: vec![0.0; big * mr],
+            v: vec![0.0; mr * mr],
+            pk: vec![0.0; mr * mr],
+            c: vec![0.0; mr * mr],
+            coef: vec![0.0; mr],
+            p: vec![0.0; n * n],
+            t1: vec![0.0; big],
+            t2: vec![0.0; big],
+            dependent: vec![false; mr],
+        };
+        let sol = Solution {
+            kind: SolverKind::Tpm,
+            m: 0,
+            x: DVector::zeros(n),
+            residuals: Vec::with_capacity(max_tasks),
+            has_f: false,
+            f: DMatrix::zeros(mr, mr),
+            states: Vec::with_capacity(max_tasks),
+            ranks: Vec::with_capacity(max_tasks),
+            sigma: vec![0.0; mr],
+            starts: Vec::with_capacity(max_tasks + 1),
+        };
+        Solver {
+            n,
+            max_rows,
+            max_tasks,
+            rank_rtol: RANK_RTOL,
+            ws,
+            sol,
+        }
+    }
+
+    /// Sets the relative rank tolerance (default [`RANK_RTOL`]).
+    pub fn with_rank_tolerance(mut self, rtol: f64) -> Solver {
+        self.rank_rtol = rtol;
+        self
+    }
+
+    /// The last solution.
+    pub fn solution(&self) -> &Solution {
+        &self.sol
+    }
+
+    /// Solves the stack with the chosen algorithm and damping. Errors on an empty stack, n = 0,
+    /// a non-finite entry, a stack larger than the solver, or invalid damping.
+    pub fn solve(
+        &mut self,
+        kind: SolverKind,
+        stack: &Stack,
+        damping: &Damping,
+    ) -> Result<&Solution, PriorityError> {
+        let scale = self.check(stack, damping)?;
+        let cut = self.rank_rtol * scale;
+        let l = stack.len();
+        let sol = &mut self.sol;
+        sol.kind = kind;
+        sol.m = stack.rows();
+        sol.starts.clear();
+        sol.starts.extend((0..l).map(|k| stack.task_rows(k).start));
+        sol.starts.push(stack.rows());
+        sol.states.clear();
+        sol.ranks.clear();
+        match kind {
+            SolverKind::Tpm => crate::tpm::solve(stack, damping, cut, &mut self.ws, sol),
+            SolverKind::SicilianoSlotine => {
+                crate::ss::solve(stack, damping, cut, &mut self.ws, sol)
+            }
+            SolverKind::Pinv => {
+                crate::tpm::solve(stack, damping, cut, &mut self.ws, sol);
+                crate::ss::solve_pinv(stack, damping, cut, &mut self.ws, sol);
+            }
+        }
+        sol.has_f = kind == SolverKind::Tpm;
+        residuals(stack, sol);
+        Ok(&self.sol)
+    }
+
+    /// Validates the stack and returns the largest row norm of A.
+    fn check(&self, stack: &Stack, damping: &Damping) -> Result<f64, PriorityError> {
+        if stack.n() == 0 || self.n == 0 {
+            return Err(PriorityError::ZeroDof);
+        }
+        if stack.is_empty() {
+            return Err(PriorityError::EmptyStack);
+        }
+        if stack.n() != self.n {
+            return Err(PriorityError::DofMismatch {
+                stack: stack.n(),
+                solver: self.n,
+            });
+        }
+        if stack.rows() > self.max_rows || stack.len() > self.max_tasks {
+            return Err(PriorityError::CapacityExceeded {
+                rows: stack.rows(),
+                max_rows: self.max_rows,
+                tasks: stack.len(),
+                max_tasks: self.max_tasks,
+            });
+        }
+        if !damping.is_valid() {
+            return Err(PriorityError::BadDamping {
+                sigma_threshold: damping.sigma_threshold,
+                lambda_max: damping.lambda_max,
+            });
+        }
+        let (a, b) = stack.raw();
+        let ld = stack.max_rows();
+        let mut scale2: f64 = 0.0;
+        for k in 0..stack.len() {
+            for (row, i) in stack.task_rows(k).enumerate() {
+                let mut norm2 = 0.0;
+                for col in 0..self.n {
+                    let v = a[col * ld + i];
+                    if !v.is_finite() {
+                        return Err(PriorityError::NonFinite { task: k, row, col });
+                    }
+                    norm2 += v * v;
+                }
+                if !b[i].is_finite() {
+                    return Err(PriorityError::NonFiniteTarget { task: k, row });
+                }
+                if !norm2.is_finite() {
+                    return Err(PriorityError::TooLarge { task: k, row });
+                }
+                scale2 = scale2.max(norm2);
+            }
+        }
+        Ok(scale2.sqrt())
+    }
+}
+
+/// `||A_k x - b_k||` per task.
+fn residuals(stack: &Stack, sol: &mut Solution) {
+    let (a, b) = stack.raw();
+    let ld = stack.max_rows();
+    let n = stack.n();
+    sol.residuals.clear();
+    for k in 0..stack.len() {
+        let mut sum = 0.0;
+        for i in stack.task_rows(k) {
+            let mut e = -b[i];
+            for c in 0..n {
+                e += a[c * ld + i] * sol.x[c];
+            }
+            sum += e * e;
+        }
+        sol.residuals.push(sum.sqrt());
+    }
+}
+
+pub(crate) fn push_state(sol: &mut Solution, rank: usize, m_k: usize) {
+    sol.ranks.push(rank);
+    sol.states.push(TaskState::from_rank(rank, m_k));
+}

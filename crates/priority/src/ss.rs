@@ -1,0 +1,152 @@
+//! Siciliano–Slotine (§1.2): from `x_0 = 0`, `P_0 = I`,
+//! `x_k = x_{k-1} + (A_k P_{k-1})^# (b_k - A_k x_{k-1})`,
+//! `P_k = P_{k-1} - (A_k P_{k-1})^# A_k P_{k-1}`, with the damped pseudo-inverse of
+//! [`Damping`]; and the unprioritized `x = A^# b`.
+//!
+//! With `M = A_k P_{k-1}` and the Jacobi rotation V of `M^T = P_{k-1} A_k^T` (P symmetric),
+//! `M^T V = W` has orthogonal columns, `M = V W^T`, `M^# = W diag(c) V^T` and
+//! `M^# M = W diag(c) W^T` with `c_j = 1 / (sigma_j^2 + lambda^2)`.
+
+#![allow(clippy::needless_range_loop)]
+
+use crate::jacobi::{damped_coefficients, orthogonalize};
+use crate::solver::{Solution, Workspace, push_state};
+use crate::tpm::dot;
+use crate::{Damping, Stack};
+
+pub(crate) fn solve(
+    stack: &Stack,
+    damping: &Damping,
+    cut: f64,
+    ws: &mut Workspace,
+    sol: &mut Solution,
+) {
+    let n = stack.n();
+    let l = stack.len();
+    let (a, b) = stack.raw();
+    let lda = stack.max_rows();
+    let tiny = (cut * 1e-3) * (cut * 1e-3);
+    sol.x.fill(0.0);
+    for k in 0..l {
+        let rows = stack.task_rows(k);
+        let (s, mk) = (rows.start, rows.len());
+        // W = P_{k-1} A_k^T (n x m_k); P_0 = I.
+        for j in 0..mk {
+            let (row, wj) = (&mut ws.t1[..n], &mut ws.blk[j * n..(j + 1) * n]);
+            for c in 0..n {
+                row[c] = a[c * lda + s + j];
+            }
+            if k == 0 {
+                wj.copy_from_slice(row);
+            } else {
+                wj.fill(0.0);
+                for c in 0..n {
+                    let rc = row[c];
+                    if rc != 0.0 {
+                        for (w, p) in wj.iter_mut().zip(&ws.p[c * n..(c + 1) * n]) {
+                            *w += rc * p;
+                        }
+                    }
+                }
+            }
+        }
+        let rank = if mk == 1 {
+            ws.v[0] = 1.0;
+            damped_coefficients(
+                &ws.blk,
+                n,
+                1,
+                damping,
+                cut,
+                &mut sol.sigma[s..s + 1],
+                &mut ws.coef,
+            )
+        } else {
+            orthogonalize(&mut ws.blk, n, mk, n, &mut ws.v, mk, tiny);
+            damped_coefficients(
+                &ws.blk,
+                n,
+                mk,
+                damping,
+                cut,
+                &mut sol.sigma[s..s + mk],
+                &mut ws.coef,
+            )
+        };
+        push_state(sol, rank, mk);
+        let x = sol.x.as_mut_slice();
+
+        // x += W diag(c) V^T (b_k - A_k x)
+        for j in 0..mk {
+            let mut e = b[s + j];
+            for c in 0..n {
+                e -= a[c * lda + s + j] * x[c];
+            }
+            ws.t2[j] = e;
+        }
+        for j in 0..mk {
+            let t = ws.coef[j] * dot(&ws.v[j * mk..(j + 1) * mk], &ws.t2[..mk]);
+            if t != 0.0 {
+                for (xc, w) in x.iter_mut().zip(&ws.blk[j * n..(j + 1) * n]) {
+                    *xc += t * w;
+                }
+            }
+        }
+
+        // P_k = P_{k-1} - W diag(c) W^T (not needed after the last task).
+        if k + 1 < l {
+            if k == 0 {
+                ws.p.fill(0.0);
+                for i in 0..n {
+                    ws.p[i * n + i] = 1.0;
+                }
+            }
+            for j in 0..mk {
+                let cj = ws.coef[j];
+                if cj == 0.0 {
+                    continue;
+                }
+                let wj = &ws.blk[j * n..(j + 1) * n];
+                for c in 0..n {
+                    let f = cj * wj[c];
+                    for (p, w) in ws.p[c * n..(c + 1) * n].iter_mut().zip(wj) {
+                        *p -= f * w;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `x = A^# b` for the whole stack as one block, damped like a single task: with the Jacobi
+/// rotation V of `A^T`, `A^T V = W`, `A^# = W diag(c) V^T`.
+pub(crate) fn solve_pinv(
+    stack: &Stack,
+    damping: &Damping,
+    cut: f64,
+    ws: &mut Workspace,
+    sol: &mut Solution,
+) {
+    let n = stack.n();
+    let m = stack.rows();
+    let (a, b) = stack.raw();
+    let lda = stack.max_rows();
+    let mr = ws.mr;
+    let tiny = (cut * 1e-3) * (cut * 1e-3);
+    for i in 0..m {
+        for c in 0..n {
+            ws.q[i * n + c] = a[c * lda + i];
+        }
+    }
+    orthogonalize(&mut ws.q, n, m, n, &mut ws.v, m, tiny);
+    debug_assert!(m <= mr);
+    damped_coefficients(&ws.q, n, m, damping, cut, &mut ws.t2[..m], &mut ws.coef);
+    let x = sol.x.as_mut_slice();
+    x.fill(0.0);
+    for j in 0..m {
+        let t = ws.coef[j] * dot(&ws.v[j * m..(j + 1) * m], &b[..m]);
+        for (xc, w) in x.iter_mut().zip(&ws.q[j * n..(j + 1) * n]) {
+            *xc += t * w;
+        }
+    }
+}

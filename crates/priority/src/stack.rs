@@ -1,0 +1,355 @@
+use crate::PriorityError;
+use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, DVector, DVectorView, DVectorViewMut};
+use std::ops::Range;
+
+/// An ordered stack of tasks `A_k x = b_k` (eq. 1), task 0 the highest priority. The rows of
+/// all tasks are stored one after another in a column-major `max_rows x n` matrix, so
+/// `A = [A_1; ...; A_l]` is a contiguous view. All storage is allocated by [`Stack::new`];
+/// no operation allocates afterwards.
+#[derive(Clone, Debug)]
+pub struct Stack {
+    n: usize,
+    max_tasks: usize,
+    a: DMatrix<f64>,
+    b: DVector<f64>,
+    /// `starts[k]..starts[k + 1]` are task k's rows; `starts.len() == len() + 1`.
+    starts: Vec<usize>,
+    a_spare: DMatrix<f64>,
+    b_spare: DVector<f64>,
+    starts_spare: Vec<usize>,
+}
+
+impl Stack {
+    /// Room for `max_tasks` tasks of `max_rows` rows in total, on `n` joints.
+    pub fn new(n: usize, max_rows: usize, max_tasks: usize) -> Stack {
+        let mut starts = Vec::with_capacity(max_tasks + 1);
+        starts.push(0);
+        let mut starts_spare = Vec::with_capacity(max_tasks + 1);
+        starts_spare.push(0);
+        Stack {
+            n,
+            max_tasks,
+            a: DMatrix::zeros(max_rows, n),
+            b: DVector::zeros(max_rows),
+            starts,
+            a_spare: DMatrix::zeros(max_rows, n),
+            b_spare: DVector::zeros(max_rows),
+            starts_spare,
+        }
+    }
+
+    /// Degrees of freedom (columns of every `A_k`).
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// Number of tasks.
+    pub fn len(&self) -> usize {
+        self.starts.len() - 1
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Total number of rows `m = sum m_k`.
+    pub fn rows(&self) -> usize {
+        self.starts[self.len()]
+    }
+    pub fn max_rows(&self) -> usize {
+        self.a.nrows()
+    }
+    pub fn max_tasks(&self) -> usize {
+        self.max_tasks
+    }
+
+    /// Removes every task (keeps the storage).
+    pub fn clear(&mut self) {
+        self.starts.truncate(1);
+    }
+
+    /// Rows of task `k` within `A`.
+    pub fn task_rows(&self, k: usize) -> Range<usize> {
+        self.starts[k]..self.starts[k + 1]
+    }
+    /// `A_k` (`m_k x n`).
+    pub fn task_a(&self, k: usize) -> DMatrixView<'_, f64> {
+        let r = self.task_rows(k);
+        self.a.view((r.start, 0), (r.len(), self.n))
+    }
+    /// `b_k`.
+    pub fn task_b(&self, k: usize) -> DVectorView<'_, f64> {
+        let r = self.task_rows(k);
+        self.b.rows(r.start, r.len())
+    }
+    /// The augmented `A = [A_1; ...; A_l]` (`m x n`).
+    pub fn a(&self) -> DMatrixView<'_, f64> {
+        self.a.view((0, 0), (self.rows(), self.n))
+    }
+    /// The augmented `b`.
+    pub fn b(&self) -> DVectorView<'_, f64> {
+        self.b.rows(0, self.rows())
+    }
+
+    fn check_room(&self, m: usize) -> Result<(), PriorityError> {
+        if self.n == 0 {
+            return Err(PriorityError::ZeroDof);
+        }
+        if m == 0 {
+            return Err(PriorityError::EmptyTask { task: self.len() });
+        }
+        if self.len() + 1 > self.max_tasks || self.rows() + m > self.max_rows() {
+            return Err(PriorityError::CapacityExceeded {
+                rows: self.rows() + m,
+                max_rows: self.max_rows(),
+                tasks: self.len() + 1,
+                max_tasks: self.max_tasks,
+            });
+        }
+        Ok(())
+    }
+
+    fn check_task(
+        &self,
+        task: usize,
+        a: &DMatrixView<f64>,
+        b: &[f64],
+    ) -> Result<(), PriorityError> {
+        if a.ncols() != self.n {
+            return Err(PriorityError::WrongRowLength {
+                task,
+                row: 0,
+                expected: self.n,
+                found: a.ncols(),
+            });
+        }
+        if a.nrows() != b.len() {
+            return Err(PriorityError::TargetLength {
+                task,
+                rows: a.nrows(),
+                b_len: b.len(),
+            });
+        }
+        self.check_room(a.nrows()).map_err(|e| match e {
+            PriorityError::EmptyTask { .. } => PriorityError::EmptyTask { task },
+            e => e,
+        })?;
+        for row in 0..a.nrows() {
+            for col in 0..a.ncols() {
+                if !a[(row, col)].is_finite() {
+                    return Err(PriorityError::NonFinite { task, row, col });
+                }
+            }
+            if !b[row].is_finite() {
+                return Err(PriorityError::NonFiniteTarget { task, row });
+            }
+        }
+        Ok(())
+    }
+
+    /// Appends `A_k x = b_k` as the lowest-priority task.
+    pub fn push(&mut self, a: DMatrixView<f64>, b: &[f64]) -> Result<(), PriorityError> {
+        self.check_task(self.len(), &a, b)?;
+        let (mut a_k, mut b_k) = self.push_rows(a.nrows())?;
+        a_k.copy_from(&a);
+        b_k.copy_from_slice(b);
+        Ok(())
+    }
+
+    /// Appends a task of `m` rows, zeroed, and returns `(A_k, b_k)` to be filled in place.
+    /// Its entries are checked for finiteness when the stack is solved.
+    pub fn push_rows(
+        &mut self,
+        m: usize,
+    ) -> Result<(DMatrixViewMut<'_, f64>, DVectorViewMut<'_, f64>), PriorityError> {
+        self.check_room(m)?;
+        let r0 = self.rows();
+        self.starts.push(r0 + m);
+        let n = self.n;
+        let mut a_k = self.a.view_mut((r0, 0), (m, n));
+        a_k.fill(0.0);
+        let mut b_k = self.b.rows_mut(r0, m);
+        b_k.fill(0.0);
+        Ok((a_k, b_k))
+    }
+
+    /// Reorders the tasks: new task `i` is old task `order[i]`.
+    pub fn permute(&mut self, order: &[usize]) -> Result<(), PriorityError> {
+        let len = self.len();
+        let bad = PriorityError::BadPermutation { len };
+        if order.len() != len {
+            return Err(bad);
+        }
+        for (i, &o) in order.iter().enumerate() {
+            if o >= len || order[..i].contains(&o) {
+                return Err(bad);
+            }
+        }
+        self.starts_spare.truncate(1);
+        let mut r = 0;
+        for &o in order {
+            let src = self.task_rows(o);
+            let m = src.len();
+            for c in 0..self.n {
+                for (i, s) in src.clone().enumerate() {
+                    self.a_spare[(r + i, c)] = self.a[(s, c)];
+                }
+            }
+            for (i, s) in src.enumerate() {
+                self.b_spare[r + i] = self.b[s];
+            }
+            r += m;
+            self.starts_spare.push(r);
+        }
+        std::mem::swap(&mut self.a, &mut self.a_spare);
+        std::mem::swap(&mut self.b, &mut self.b_spare);
+        std::mem::swap(&mut self.starts, &mut self.starts_spare);
+        Ok(())
+    }
+
+    /// Inserts `A x = b` as task `k` (`k == len()` appends); tasks `k..` move down one place.
+    pub fn insert(
+        &mut self,
+        k: usize,
+        a: DMatrixView<f64>,
+        b: &[f64],
+    ) -> Result<(), PriorityError> {
+        let len = self.len();
+        if k > len {
+            return Err(PriorityError::TaskIndex { index: k, len });
+        }
+        self.check_task(k, &a, b)?;
+        let m = a.nrows();
+        let (r0, rows, ld) = (self.starts[k], self.rows(), self.max_rows());
+        let data = self.a.as_mut_slice();
+        for c in 0..self.n {
+            data[c * ld..(c + 1) * ld].copy_within(r0..rows, r0 + m);
+        }
+        self.b.as_mut_slice().copy_within(r0..rows, r0 + m);
+        self.a.view_mut((r0, 0), (m, self.n)).copy_from(&a);
+        self.b.as_mut_slice()[r0..r0 + m].copy_from_slice(b);
+        self.starts.insert(k + 1, r0 + m);
+        for s in &mut self.starts[k + 2..] {
+            *s += m;
+        }
+        Ok(())
+    }
+
+    /// Removes task `k`; tasks `k + 1..` move up one place.
+    pub fn remove(&mut self, k: usize) -> Result<(), PriorityError> {
+        let len = self.len();
+        if k >= len {
+            return Err(PriorityError::TaskIndex { index: k, len });
+        }
+        let (r0, r1, rows, ld) = (
+            self.starts[k],
+            self.starts[k + 1],
+            self.rows(),
+            self.max_rows(),
+        );
+        let m = r1 - r0;
+        let data = self.a.as_mut_slice();
+        for c in 0..self.n {
+            data[c * ld..(c + 1) * ld].copy_within(r1..rows, r0);
+        }
+        self.b.as_mut_slice().copy_within(r1..rows, r0);
+        self.starts.remove(k + 1);
+        for s in &mut self.starts[k + 1..] {
+            *s -= m;
+        }
+        Ok(())
+    }
+
+    /// Column-major storage of `A` (leading dimension [`Stack::max_rows`]) and `b`.
+    pub(crate) fn raw(&self) -> (&[f64], &[f64]) {
+        (self.a.as_slice(), self.b.as_slice())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::dmatrix;
+
+    fn three_tasks() -> Stack {
+        let mut s = Stack::new(2, 6, 4);
+        s.push(dmatrix![1.0, 2.0].as_view(), &[10.0]).unwrap();
+        s.push(dmatrix![3.0, 4.0; 5.0, 6.0].as_view(), &[20.0, 21.0])
+            .unwrap();
+        s.push(dmatrix![7.0, 8.0].as_view(), &[30.0]).unwrap();
+        s
+    }
+
+    #[test]
+    fn permute_moves_rows_and_targets_together() {
+        let mut s = three_tasks();
+        s.permute(&[2, 0, 1]).unwrap();
+        assert_eq!(s.task_a(0), dmatrix![7.0, 8.0]);
+        assert_eq!(s.task_a(1), dmatrix![1.0, 2.0]);
+        assert_eq!(s.task_a(2), dmatrix![3.0, 4.0; 5.0, 6.0]);
+        assert_eq!(s.task_b(2).as_slice(), &[20.0, 21.0]);
+        assert_eq!(s.task_rows(2), 2..4);
+        assert!(s.permute(&[0, 0, 1]).is_err());
+        assert!(s.permute(&[0, 1]).is_err());
+        assert!(s.permute(&[0, 1, 3]).is_err());
+    }
+
+    #[test]
+    fn insert_and_remove_shift_the_lower_tasks() {
+        let mut s = three_tasks();
+        s.insert(1, dmatrix![9.0, 9.5].as_view(), &[40.0]).unwrap();
+        assert_eq!(s.len(), 4);
+        assert_eq!(s.rows(), 5);
+        assert_eq!(s.task_a(1), dmatrix![9.0, 9.5]);
+        assert_eq!(s.task_a(2), dmatrix![3.0, 4.0; 5.0, 6.0]);
+        assert_eq!(s.task_b(3).as_slice(), &[30.0]);
+        s.remove(2).unwrap();
+        assert_eq!(s.rows(), 3);
+        assert_eq!(s.task_a(2), dmatrix![7.0, 8.0]);
+        assert_eq!(s.task_b(1).as_slice(), &[40.0]);
+        assert!(s.remove(3).is_err());
+        assert!(s.insert(4, dmatrix![1.0, 1.0].as_view(), &[1.0]).is_err());
+    }
+
+    #[test]
+    fn capacity_and_shape_errors() {
+        let mut s = three_tasks();
+        assert!(matches!(
+            s.push(dmatrix![1.0, 2.0, 3.0].as_view(), &[1.0]),
+            Err(PriorityError::WrongRowLength {
+                task: 3,
+                expected: 2,
+                found: 3,
+                ..
+            })
+        ));
+        assert!(matches!(
+            s.push(dmatrix![f64::NAN, 2.0].as_view(), &[1.0]),
+            Err(PriorityError::NonFinite {
+                task: 3,
+                row: 0,
+                col: 0
+            })
+        ));
+        assert!(matches!(
+            s.push(dmatrix![1.0, 2.0].as_view(), &[f64::INFINITY]),
+            Err(PriorityError::NonFiniteTarget { task: 3, row: 0 })
+        ));
+        assert!(matches!(
+            s.push_rows(3),
+            Err(PriorityError::CapacityExceeded { .. })
+        ));
+        s.push_rows(2).unwrap();
+        assert!(matches!(
+            s.push_rows(1),
+            Err(PriorityError::CapacityExceeded { .. })
+        ));
+        assert!(matches!(
+            Stack::new(0, 3, 3).push_rows(1),
+            Err(PriorityError::ZeroDof)
+        ));
+        s.clear();
+        assert!(s.is_empty());
+        assert!(matches!(
+            s.push_rows(0),
+            Err(PriorityError::EmptyTask { task: 0 })
+        ));
+    }
+}

@@ -1,0 +1,224 @@
+//! The Task Priority Matrix (§1.3): `A^T = Q R` by a rank-aware Gram–Schmidt, block
+//! Gauss–Jordan on R with damped pseudo-inverses of the pivot blocks, `F = G^T`, and
+//! `x = A^# F b` (eq. 2).
+//!
+//! Why rank-aware: a Householder QR gives a column of `A^T` that depends on earlier ones (a
+//! dependent row of A) a near-zero diagonal but an arbitrary new direction in Q, and later
+//! columns get coordinates along it. When `m > n` there is no room left for such a direction,
+//! and padding R and Q to m columns does not restore `x` (tests/householder_pitfall.rs shows
+//! errors of order 1 and more against Siciliano–Slotine). Here a dependent column gets a zero
+//! Q column and a zero row of R, so `A = R^T Q^T` with the nonzero columns of Q orthonormal.
+//!
+//! The product `A^# F b`: the Gauss–Jordan steps are row operations, `G = E R`, so
+//! `F b = R^T E^T b` lies in the range of `R^T`, and `A^# F b = Q (R^T)^# R^T E^T b = Q E^T b`
+//! (`(R^T)^# R^T` projects onto the coordinates of the nonzero rows of R, where Q's columns are
+//! zero anyway). `E^T b` is accumulated during the elimination; the literal `A^# F b` with a
+//! Moore–Penrose `A^#` is the cross-check in tests/literal_formula.rs. This route never divides
+//! by a small diagonal of R, so it keeps the damping's bound.
+
+#![allow(clippy::needless_range_loop)]
+
+use crate::jacobi::{damped_coefficients, orthogonalize};
+use crate::solver::{Solution, Workspace, push_state};
+use crate::{Damping, Stack};
+
+/// Fraction of a column's norm below which Gram–Schmidt orthogonalizes a second time
+/// (Daniel–Gragg–Kaufman–Stewart: "twice is enough").
+const REORTHOGONALIZE: f64 = std::f64::consts::FRAC_1_SQRT_2;
+
+pub(crate) fn solve(
+    stack: &Stack,
+    damping: &Damping,
+    cut: f64,
+    ws: &mut Workspace,
+    sol: &mut Solution,
+) {
+    let n = stack.n();
+    let m = stack.rows();
+    qr(stack, cut, ws);
+    eliminate(stack, damping, cut, ws, sol);
+    // x = Q E^T b
+    let x = sol.x.as_mut_slice();
+    x.fill(0.0);
+    for i in 0..m {
+        let wi = ws.w[i];
+        if wi != 0.0 {
+            for (xc, qc) in x.iter_mut().zip(&ws.q[i * n..(i + 1) * n]) {
+                *xc += wi * qc;
+            }
+        }
+    }
+    // F = G^T
+    let mr = ws.mr;
+    let f = sol.f.as_mut_slice();
+    for c in 0..m {
+        for r in 0..m {
+            f[c * mr + r] = ws.g[r * mr + c];
+        }
+    }
+}
+
+/// Modified Gram–Schmidt with selective re-orthogonalization on the columns of `A^T`, in stack
+/// order: `A^T = Q R`, R upper triangular (m x m). A column whose remainder has norm at most
+/// `cut` is dependent: zero Q column and zero R row.
+fn qr(stack: &Stack, cut: f64, ws: &mut Workspace) {
+    let n = stack.n();
+    let m = stack.rows();
+    let mr = ws.mr;
+    let (a, _) = stack.raw();
+    let lda = stack.max_rows();
+    for i in 0..m {
+        let col = &mut ws.q[i * n..(i + 1) * n];
+        for c in 0..n {
+            col[c] = a[c * lda + i];
+        }
+    }
+    for i in 0..m {
+        let rcol = &mut ws.r[i * mr..i * mr + m];
+        rcol.fill(0.0);
+        let (done, rest) = ws.q.split_at_mut(i * n);
+        let qi = &mut rest[..n];
+        let mut before = norm(qi);
+        let mut after = before;
+        if before > cut {
+            for _pass in 0..2 {
+                for j in 0..i {
+                    if ws.dependent[j] {
+                        continue;
+                    }
+                    let qj = &done[j * n..(j + 1) * n];
+                    let rji = dot(qj, qi);
+                    for (v, q) in qi.iter_mut().zip(qj) {
+                        *v -= rji * q;
+                    }
+                    rcol[j] += rji;
+                }
+                after = norm(qi);
+                if after > REORTHOGONALIZE * before {
+                    break;
+                }
+                before = after;
+            }
+        }
+        if after > cut {
+            ws.dependent[i] = false;
+            rcol[i] = after;
+            let inv = 1.0 / after;
+            qi.iter_mut().for_each(|v| *v *= inv);
+        } else {
+            ws.dependent[i] = true;
+            qi.fill(0.0);
+        }
+    }
+    // A dependent row has q_i = 0, hence R[i, j] = q_i . a_j = 0 for j > i: already so, since
+    // no later column projects on a dependent q_i.
+}
+
+/// Block Gauss–Jordan on R (§1.3): for each task k in order, block row k times the damped
+/// pseudo-inverse `P_k` of its pivot `R_kk`, then the blocks above the pivot eliminated with
+/// it. Accumulates `w = E^T b`: `w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i)`, with `G_ik` as it
+/// stands before step k.
+fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol: &mut Solution) {
+    let m = stack.rows();
+    let mr = ws.mr;
+    let (_, b) = stack.raw();
+    let tiny = (cut * 1e-3) * (cut * 1e-3);
+    for c in 0..m {
+        ws.g[c * mr..c * mr + m].copy_from_slice(&ws.r[c * mr..c * mr + m]);
+    }
+    for k in 0..stack.len() {
+        let rows = stack.task_rows(k);
+        let (s, mk) = (rows.start, rows.len());
+        // P_k = V diag(coef) W^T for R_kk = W V^T.
+        let rank = if mk == 1 {
+            let r = ws.g[s * mr + s];
+            let sigma = r.abs();
+            sol.sigma[s] = sigma;
+            if sigma > cut {
+                ws.pk[0] = r / (r * r + damping.lambda_squared(sigma));
+                1
+            } else {
+                ws.pk[0] = 0.0;
+                0
+            }
+        } else {
+            for c in 0..mk {
+                for r in 0..mk {
+                    ws.blk[c * mk + r] = ws.g[(s + c) * mr + s + r];
+                }
+            }
+            orthogonalize(&mut ws.blk, mk, mk, mk, &mut ws.v, mk, tiny);
+            let rank = damped_coefficients(
+                &ws.blk,
+                mk,
+                mk,
+                damping,
+                cut,
+                &mut sol.sigma[s..s + mk],
+                &mut ws.coef,
+            );
+            for bcol in 0..mk {
+                for a in 0..mk {
+                    let mut sum = 0.0;
+                    for j in 0..mk {
+                        sum += ws.v[j * mk + a] * ws.coef[j] * ws.blk[j * mk + bcol];
+                    }
+                    ws.pk[bcol * mk + a] = sum;
+                }
+            }
+            rank
+        };
+        push_state(sol, rank, mk);
+
+        // w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i)
+        for j in 0..mk {
+            let col = &ws.g[(s + j) * mr..(s + j) * mr + s];
+            ws.t1[j] = b[s + j] - dot(col, &b[..s]);
+        }
+        for a in 0..mk {
+            ws.w[s + a] = dot(&ws.pk[a * mk..(a + 1) * mk], &ws.t1[..mk]);
+        }
+
+        // Block row k <- P_k (block row k), columns s..m (the rest is zero).
+        for c in s..m {
+            let col = &mut ws.g[c * mr..c * mr + m];
+            ws.t1[..mk].copy_from_slice(&col[s..s + mk]);
+            for a in 0..mk {
+                let mut sum = 0.0;
+                for j in 0..mk {
+                    sum += ws.pk[j * mk + a] * ws.t1[j];
+                }
+                col[s + a] = sum;
+            }
+        }
+
+        // Rows above: G[0..s, c] -= C G[s..s+mk, c] with C = G[0..s, s..s+mk] (a copy).
+        if s > 0 {
+            for j in 0..mk {
+                ws.c[j * mr..j * mr + s].copy_from_slice(&ws.g[(s + j) * mr..(s + j) * mr + s]);
+            }
+            for c in s..m {
+                let col = &mut ws.g[c * mr..c * mr + m];
+                let (above, pivot) = col.split_at_mut(s);
+                for j in 0..mk {
+                    let gjc = pivot[j];
+                    if gjc != 0.0 {
+                        for (g, cc) in above.iter_mut().zip(&ws.c[j * mr..j * mr + s]) {
+                            *g -= cc * gjc;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[inline]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+#[inline]
+fn norm(a: &[f64]) -> f64 {
+    dot(a, a).sqrt()
+}
