@@ -1,8 +1,22 @@
-//! kinematics: a URDF robot model, a serial chain built from it (or from a DH table), forward
-//! kinematics, point, frame and link-axis-elevation Jacobians, with a reusable workspace.
+//! kinematics: a URDF robot model, a serial chain built from it (or from a standard DH table),
+//! forward kinematics, point, frame and link-axis-elevation Jacobians, with a reusable
+//! workspace so that a control tick allocates nothing.
 
+pub mod algorithms;
+pub mod chain;
+pub mod data;
+pub mod dh;
+pub mod error;
 pub mod urdf;
 
+pub use algorithms::{
+    Elevation, SIN_PHI_MIN, forward_kinematics, frame_jacobian, link_axis_elevation,
+    point_jacobian, point_jacobian_world, point_world,
+};
+pub use chain::{Chain, FrameId, FrameInfo, JointInfo};
+pub use data::KinematicsData;
+pub use dh::DhParam;
+pub use error::KinematicsError;
 pub use urdf::{
     Geometry, Inertial, Joint, JointKind, Limit, Link, Robot, Shape, UrdfError, load_urdf,
     parse_urdf,

@@ -1,0 +1,95 @@
+//! One control tick's kinematics allocates nothing once the workspace exists: forward
+//! kinematics, the position Jacobians of the flange, the elbow and the upper-arm point, and the
+//! elevation Jacobian. A counting global allocator counts this thread's allocations.
+
+use kinematics::{
+    Chain, KinematicsData, forward_kinematics, link_axis_elevation, point_jacobian, point_world,
+};
+use nalgebra::{Matrix3xX, RowDVector, Vector3};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn note() {
+    if COUNTING.with(Cell::get) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made on this thread while running `f`.
+fn allocations_in(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
+    f();
+    COUNTING.with(|c| c.set(false));
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
+#[test]
+fn one_tick_allocates_nothing_after_creating_the_workspace() {
+    assert_eq!(
+        allocations_in(|| drop(Vec::<u8>::with_capacity(8))),
+        1,
+        "the counter counts"
+    );
+
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../robots/lwr4.urdf");
+    let chain = Chain::from_urdf_file(&path, "link_0", "flange").unwrap();
+    let frame = |name| chain.frame(name).unwrap();
+    let (flange, elbow, upper_arm) = (frame("flange"), frame("link_4"), frame("link_3"));
+    let (from, to) = (frame("link_5"), frame("link_6"));
+    let mut data = KinematicsData::new(&chain);
+    let mut jac = [
+        Matrix3xX::zeros(7),
+        Matrix3xX::zeros(7),
+        Matrix3xX::zeros(7),
+    ];
+    let mut jac_elevation = RowDVector::zeros(7);
+    let upper_arm_point = Vector3::new(0.0, 0.0, 0.2);
+    let mut q = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
+
+    let mut checksum = 0.0;
+    let count = allocations_in(|| {
+        for tick in 0..100 {
+            q[0] = 0.2 + 1e-3 * tick as f64;
+            forward_kinematics(&chain, &mut data, &q);
+            point_jacobian(&chain, &data, flange, &Vector3::zeros(), &mut jac[0]);
+            point_jacobian(&chain, &data, elbow, &Vector3::zeros(), &mut jac[1]);
+            point_jacobian(&chain, &data, upper_arm, &upper_arm_point, &mut jac[2]);
+            let e = link_axis_elevation(&chain, &data, from, to, &mut jac_elevation);
+            checksum += e.phi + point_world(&chain, &data, flange, &Vector3::zeros()).x;
+        }
+    });
+    assert_eq!(count, 0, "allocations in 100 ticks");
+    assert!(checksum.is_finite());
+}
