@@ -1,0 +1,2 @@
+//! One physics step of the 7-DOF arm with one ball obstacle.
+fn main() {}

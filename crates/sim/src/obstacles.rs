@@ -1,0 +1,369 @@
+//! Obstacles as scene data (`ObstacleSpec`, read from the scene file) and as parry shapes at
+//! their current poses (`ObstacleSet`, the controller's `ObstacleField`). No Rapier here: the
+//! `--physics none` mode measures distances with the same set.
+//!
+//! Capsules and cylinders have their axis along the obstacle's local z axis (as URDF shapes);
+//! `half_height` is half the length of the cylindrical part.
+
+use control::{ObstacleField, Proximity};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use parry3d_f64::math::{Pose, Rotation, Vector};
+use parry3d_f64::shape::SharedShape;
+use serde::Deserialize;
+
+/// One obstacle of a scene: a shape at a pose, fixed or moving.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    pub name: String,
+    pub shape: ObstacleShape,
+    /// Position of the shape's centre at t = 0, world frame (m).
+    pub position: [f64; 3],
+    /// Orientation as URDF roll-pitch-yaw (rad): R = Rz(yaw) Ry(pitch) Rx(roll).
+    #[serde(default)]
+    pub rpy: [f64; 3],
+    /// Absent: the obstacle is fixed.
+    #[serde(default)]
+    pub motion: Option<Motion>,
+}
+
+/// Obstacle geometry. Capsule and cylinder axes lie along local z.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ObstacleShape {
+    Ball { radius: f64 },
+    Cuboid { half_extents: [f64; 3] },
+    Capsule { radius: f64, half_height: f64 },
+    Cylinder { radius: f64, half_height: f64 },
+}
+
+/// A translation added to the base pose, world frame; the orientation never changes.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Motion {
+    /// offset(t) = velocity t.
+    Linear { velocity: [f64; 3] },
+    /// offset(t) = amplitude sin(2 pi t / period).
+    Sine { amplitude: [f64; 3], period: f64 },
+}
+
+fn finite3(v: &[f64; 3]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+fn positive(what: &str, x: f64) -> Result<(), String> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("{what} must be a positive finite number, got {x}"))
+    }
+}
+
+impl Motion {
+    /// The translation offset at time `t`, world frame.
+    pub fn offset(&self, t: f64) -> Vector3<f64> {
+        match self {
+            Motion::Linear { velocity } => Vector3::from(*velocity) * t,
+            Motion::Sine { amplitude, period } => {
+                Vector3::from(*amplitude) * (std::f64::consts::TAU * t / period).sin()
+            }
+        }
+    }
+}
+
+impl ObstacleShape {
+    /// The parry shape and its pose in the obstacle frame (parry cylinders are along y; ours
+    /// along z).
+    pub(crate) fn to_parry(&self) -> (SharedShape, Pose) {
+        match *self {
+            ObstacleShape::Ball { radius } => (SharedShape::ball(radius), Pose::IDENTITY),
+            ObstacleShape::Cuboid {
+                half_extents: [x, y, z],
+            } => (SharedShape::cuboid(x, y, z), Pose::IDENTITY),
+            ObstacleShape::Capsule {
+                radius,
+                half_height,
+            } => (SharedShape::capsule_z(half_height, radius), Pose::IDENTITY),
+            ObstacleShape::Cylinder {
+                radius,
+                half_height,
+            } => (SharedShape::cylinder(half_height, radius), y_to_z()),
+        }
+    }
+}
+
+/// The rotation taking a y-aligned parry shape to a z-aligned one: Rx(pi/2).
+pub(crate) fn y_to_z() -> Pose {
+    Pose::from_rotation(Rotation::from_axis_angle(
+        Vector::X,
+        std::f64::consts::FRAC_PI_2,
+    ))
+}
+
+impl ObstacleSpec {
+    /// Checks what serde cannot: a name, positive finite sizes, finite numbers everywhere.
+    pub fn validate(&self) -> Result<(), String> {
+        let ctx = |e: String| format!("obstacle `{}`: {e}", self.name);
+        if self.name.trim().is_empty() {
+            return Err("an obstacle needs a non-empty name".into());
+        }
+        match self.shape {
+            ObstacleShape::Ball { radius } => positive("radius", radius).map_err(ctx)?,
+            ObstacleShape::Cuboid { half_extents } => {
+                for (axis, h) in ["x", "y", "z"].iter().zip(half_extents) {
+                    positive(&format!("half_extents.{axis}"), h).map_err(ctx)?;
+                }
+            }
+            ObstacleShape::Capsule {
+                radius,
+                half_height,
+            }
+            | ObstacleShape::Cylinder {
+                radius,
+                half_height,
+            } => {
+                positive("radius", radius).map_err(ctx)?;
+                positive("half_height", half_height).map_err(ctx)?;
+            }
+        }
+        if !finite3(&self.position) {
+            return Err(ctx(format!(
+                "position must be finite, got {:?}",
+                self.position
+            )));
+        }
+        if !finite3(&self.rpy) {
+            return Err(ctx(format!("rpy must be finite, got {:?}", self.rpy)));
+        }
+        match &self.motion {
+            None => {}
+            Some(Motion::Linear { velocity }) => {
+                if !finite3(velocity) {
+                    return Err(ctx(format!("velocity must be finite, got {velocity:?}")));
+                }
+            }
+            Some(Motion::Sine { amplitude, period }) => {
+                if !finite3(amplitude) {
+                    return Err(ctx(format!("amplitude must be finite, got {amplitude:?}")));
+                }
+                positive("period", *period).map_err(ctx)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The pose at t = 0 (position and roll-pitch-yaw).
+    pub fn base_pose(&self) -> Isometry3<f64> {
+        let [r, p, y] = self.rpy;
+        Isometry3::from_parts(
+            Translation3::from(Vector3::from(self.position)),
+            UnitQuaternion::from_euler_angles(r, p, y),
+        )
+    }
+
+    /// Pose at time `t`: the base pose translated by the motion's offset (world frame).
+    pub fn pose_at(&self, t: f64) -> Isometry3<f64> {
+        let mut pose = self.base_pose();
+        if let Some(m) = &self.motion {
+            pose.translation.vector += m.offset(t);
+        }
+        pose
+    }
+
+    /// True when the obstacle moves.
+    pub fn is_moving(&self) -> bool {
+        self.motion.is_some()
+    }
+}
+
+/// Validates every spec and checks that names are unique.
+pub fn validate_obstacles(specs: &[ObstacleSpec]) -> Result<(), String> {
+    for (i, s) in specs.iter().enumerate() {
+        s.validate()?;
+        if specs[..i].iter().any(|o| o.name == s.name) {
+            return Err(format!("two obstacles are named `{}`", s.name));
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn iso_to_pose(iso: &Isometry3<f64>) -> Pose {
+    let q = iso.rotation.quaternion();
+    let t = iso.translation.vector;
+    Pose::from_parts(
+        Vector::new(t.x, t.y, t.z),
+        Rotation::from_xyzw(q.i, q.j, q.k, q.w),
+    )
+}
+
+pub(crate) fn pose_to_iso(pose: &Pose) -> Isometry3<f64> {
+    let (q, t) = (pose.rotation, pose.translation);
+    Isometry3::from_parts(
+        Translation3::new(t.x, t.y, t.z),
+        UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z)),
+    )
+}
+
+pub(crate) fn point_to_vec(p: &Point3<f64>) -> Vector {
+    Vector::new(p.x, p.y, p.z)
+}
+
+pub(crate) fn vec_to_point(v: Vector) -> Point3<f64> {
+    Point3::new(v.x, v.y, v.z)
+}
+
+/// The obstacles of a scene as parry shapes at their poses for the current time.
+#[derive(Clone)]
+pub struct ObstacleSet {
+    specs: Vec<ObstacleSpec>,
+    shapes: Vec<SharedShape>,
+    /// Shape pose in the obstacle frame (non-identity for cylinders).
+    shape_local: Vec<Pose>,
+    /// Obstacle frame in the world, at the current time.
+    poses: Vec<Isometry3<f64>>,
+    /// Shape pose in the world: `poses[i] * shape_local[i]`, in parry's types.
+    shape_world: Vec<Pose>,
+    time: f64,
+}
+
+impl std::fmt::Debug for ObstacleSet {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ObstacleSet")
+            .field("specs", &self.specs)
+            .field("time", &self.time)
+            .finish_non_exhaustive()
+    }
+}
+
+impl ObstacleSet {
+    /// Builds the set at t = 0. The specs are expected to have passed `validate`.
+    pub fn new(specs: &[ObstacleSpec]) -> Self {
+        let (shapes, shape_local) = specs.iter().map(|s| s.shape.to_parry()).unzip();
+        let mut set = ObstacleSet {
+            specs: specs.to_vec(),
+            shapes,
+            shape_local,
+            poses: vec![Isometry3::identity(); specs.len()],
+            shape_world: vec![Pose::IDENTITY; specs.len()],
+            time: f64::NAN,
+        };
+        set.set_time(0.0);
+        set
+    }
+
+    /// Moves every obstacle to its pose at time `t`. Allocation-free.
+    pub fn set_time(&mut self, t: f64) {
+        self.time = t;
+        for i in 0..self.specs.len() {
+            let pose = self.specs[i].pose_at(t);
+            self.shape_world[i] = iso_to_pose(&pose) * self.shape_local[i];
+            self.poses[i] = pose;
+        }
+    }
+
+    /// The time of the current poses.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Pose of obstacle `i` (its frame, centred on the shape), world frame.
+    pub fn pose(&self, i: usize) -> Isometry3<f64> {
+        self.poses[i]
+    }
+
+    pub fn specs(&self) -> &[ObstacleSpec] {
+        &self.specs
+    }
+}
+
+impl ObstacleField for ObstacleSet {
+    fn len(&self) -> usize {
+        self.specs.len()
+    }
+
+    /// parry's `project_point` with `solid = false`: the nearest point of the boundary, also
+    /// from inside; distance = |p - point|, negated when p is inside.
+    fn closest(&self, index: usize, p: &Point3<f64>) -> Proximity {
+        let q = point_to_vec(p);
+        let proj = self.shapes[index].project_point(&self.shape_world[index], q, false);
+        let d = (q - proj.point).length();
+        Proximity {
+            point: vec_to_point(proj.point),
+            distance: if proj.is_inside { -d } else { d },
+        }
+    }
+
+    fn name(&self, index: usize) -> &str {
+        &self.specs[index].name
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ball(pos: [f64; 3]) -> ObstacleSpec {
+        ObstacleSpec {
+            name: "b".into(),
+            shape: ObstacleShape::Ball { radius: 0.1 },
+            position: pos,
+            rpy: [0.0; 3],
+            motion: None,
+        }
+    }
+
+    #[test]
+    fn validate_rejects_bad_sizes_and_nan() {
+        assert!(ball([0.0; 3]).validate().is_ok());
+        let mut s = ball([0.0; 3]);
+        s.shape = ObstacleShape::Ball { radius: -1.0 };
+        assert!(s.validate().unwrap_err().contains("radius"));
+        let mut s = ball([f64::NAN, 0.0, 0.0]);
+        assert!(s.validate().unwrap_err().contains("position"));
+        s.position = [0.0; 3];
+        s.motion = Some(Motion::Sine {
+            amplitude: [0.1, 0.0, 0.0],
+            period: 0.0,
+        });
+        assert!(s.validate().unwrap_err().contains("period"));
+        s.shape = ObstacleShape::Cuboid {
+            half_extents: [0.1, f64::INFINITY, 0.1],
+        };
+        s.motion = None;
+        assert!(s.validate().unwrap_err().contains("half_extents.y"));
+        assert!(validate_obstacles(&[ball([0.0; 3]), ball([1.0; 3])]).is_err());
+    }
+
+    #[test]
+    fn cylinder_axis_is_local_z() {
+        let s = ObstacleSpec {
+            name: "c".into(),
+            shape: ObstacleShape::Cylinder {
+                radius: 0.1,
+                half_height: 0.5,
+            },
+            position: [0.0; 3],
+            rpy: [0.0; 3],
+            motion: None,
+        };
+        let set = ObstacleSet::new(&[s]);
+        // Along z the surface is the cap at 0.5; along y the side at 0.1.
+        let pz = set.closest(0, &Point3::new(0.0, 0.0, 1.0));
+        assert!((pz.distance - 0.5).abs() < 1e-12, "{pz:?}");
+        let py = set.closest(0, &Point3::new(0.0, 1.0, 0.0));
+        assert!((py.distance - 0.9).abs() < 1e-12, "{py:?}");
+    }
+
+    #[test]
+    fn nalgebra_parry_pose_round_trip() {
+        let iso = Isometry3::from_parts(
+            Translation3::new(0.1, -0.2, 0.3),
+            UnitQuaternion::from_euler_angles(0.3, -0.5, 1.1),
+        );
+        let back = pose_to_iso(&iso_to_pose(&iso));
+        assert!((back.to_homogeneous() - iso.to_homogeneous()).norm() < 1e-14);
+        let p = Point3::new(0.4, 0.5, -0.6);
+        let via_parry = vec_to_point(iso_to_pose(&iso).transform_point(point_to_vec(&p)));
+        assert!((via_parry - iso * p).norm() < 1e-14);
+    }
+}
