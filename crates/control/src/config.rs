@@ -1,0 +1,183 @@
+//! Every parameter of the control law, with the defaults DESIGN.md found to work on the LWR4.
+
+use priority::{Damping, SolverKind};
+
+/// The nonlinear repulsive gain of eq. (6):
+/// v(P, O) = V_max / (1 + exp((||P - O|| (2 / rho) - 1) alpha)),
+/// with ||P - O|| read as the distance from P to the obstacle's surface.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Repulsion {
+    /// V_max, m/s.
+    pub v_max: f64,
+    /// rho, m: the gain is V_max / 2 at distance rho / 2.
+    pub rho: f64,
+    /// alpha: steepness.
+    pub alpha: f64,
+}
+
+impl Repulsion {
+    /// eq. (6). Finite for every finite distance (the exponent is clamped).
+    pub fn gain(&self, distance: f64) -> f64 {
+        let exponent = ((distance * (2.0 / self.rho) - 1.0) * self.alpha).min(700.0);
+        self.v_max / (1.0 + exponent.exp())
+    }
+}
+
+impl Default for Repulsion {
+    fn default() -> Self {
+        Self {
+            v_max: 0.5,
+            rho: 0.25,
+            alpha: 6.0,
+        }
+    }
+}
+
+/// Which tasks the collision rows enter the stack as (§4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Policy {
+    /// Control-point tasks are always in the stack (the report's first algorithm).
+    Always,
+    /// A control-point task is inserted only while its point is in the dangerous (or critical)
+    /// region, and removed when it leaves (the report's second algorithm).
+    #[default]
+    OnDanger,
+}
+
+/// How the elevation task of §2.2 pairs its Jacobian with its error. DESIGN.md: eq. (8) is the
+/// Jacobian of d_l = cos(phi), not of phi.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ElevationMode {
+    /// J = d phi / dq (eq. (7) with its factor -1/sqrt(1 - d_l^2)), b = -K_p2 phi: converges as
+    /// exp(-K_p2 t). Taken literally it chatters at about 1e-3 rad where the cone singularity
+    /// flips the gradient; below sin(phi) = `elevation_smoothing` the row and b are therefore
+    /// eq. (8) and K_p2 phi sin(phi) divided by that constant instead of by sin(phi).
+    #[default]
+    Phi,
+    /// J = eq. (8) = d cos(phi) / dq, b = K_p2 (1 - cos phi): smooth, but stalls near phi = 0.
+    CosPhi,
+    /// The report read literally: J = eq. (8) with b = K_p2 (0 - phi). Inconsistent: it drives
+    /// the axis away from vertical. Kept only to show that it diverges.
+    Literal,
+}
+
+/// A point (or a segment) on the arm whose distance to the obstacles is a collision task
+/// (eq. (10)). The offsets are in the frame of `link`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControlPointSpec {
+    pub name: String,
+    pub link: String,
+    pub offset: [f64; 3],
+    /// If set, the control point slides on the segment `offset`-`to` of `link` and sits at the
+    /// segment's closest point to the nearest obstacle each tick (a whole link covered).
+    pub to: Option<[f64; 3]>,
+}
+
+impl ControlPointSpec {
+    pub fn point(name: &str, link: &str, offset: [f64; 3]) -> Self {
+        Self {
+            name: name.into(),
+            link: link.into(),
+            offset,
+            to: None,
+        }
+    }
+
+    pub fn segment(name: &str, link: &str, from: [f64; 3], to: [f64; 3]) -> Self {
+        Self {
+            name: name.into(),
+            link: link.into(),
+            offset: from,
+            to: Some(to),
+        }
+    }
+
+    /// The report's control points (§2.3.1) beside the end-effector: the elbow (origin of DH
+    /// frame 4, i.e. of `link_4`) and the point 0.2 m along the upper arm (in `link_3`).
+    pub fn report_set() -> Vec<Self> {
+        vec![
+            Self::point("elbow", "link_4", [0.0; 3]),
+            Self::point("upper_arm", "link_3", [0.0, 0.0, 0.2]),
+        ]
+    }
+
+    /// The report's set plus the forearm (DESIGN.md: the report leaves it bare), as a segment
+    /// on the forearm axis of `link_5` from just past the elbow to the wrist.
+    pub fn default_set() -> Vec<Self> {
+        let mut set = Self::report_set();
+        set.push(Self::segment(
+            "forearm",
+            "link_5",
+            [0.0, 0.0, 0.08],
+            [0.0, 0.0, 0.39],
+        ));
+        set
+    }
+}
+
+/// All parameters of a [`crate::Controller`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerConfig {
+    /// Link whose frame carries the end-effector point, and the point's offset in it.
+    pub ee_link: String,
+    pub ee_offset: [f64; 3],
+    /// The two frames whose origins span the elevation axis p = p_to - p_from (§2.2: the
+    /// origins of DH frames 4 and 5, i.e. of `link_5` and `link_6`).
+    pub elevation_from: String,
+    pub elevation_to: String,
+    pub elevation_mode: ElevationMode,
+    /// s0 of [`ElevationMode::Phi`]: below sin(phi) = s0 the row is eq. (8) / s0 (smooth at
+    /// phi = 0); 0 gives eq. (7) everywhere.
+    pub elevation_smoothing: f64,
+    pub control_points: Vec<ControlPointSpec>,
+    /// K_p1, 1/s (eq. 4).
+    pub kp_ee: f64,
+    /// K_p2, 1/s (eq. 9).
+    pub kp_elevation: f64,
+    /// Repulsive feed-forward of the end-effector (eqs. 5-6).
+    pub repulsion_ee: Repulsion,
+    /// Repulsive task velocity of the control points (eq. 10).
+    pub repulsion_cp: Repulsion,
+    /// D: closer than this is critical, m.
+    pub critical: f64,
+    /// d: closer than this (and not critical) is dangerous, m.
+    pub dangerous: f64,
+    /// Hysteresis band on leaving a region, m.
+    pub hysteresis: f64,
+    pub policy: Policy,
+    pub solver: SolverKind,
+    pub damping: Damping,
+    /// Control period, s: used to keep the next position inside the joint limits.
+    pub dt: f64,
+    /// How fast a joint may approach its position limit: |q_dot| <= gain (distance to limit), 1/s.
+    pub limit_gain: f64,
+    /// A margin kept from each position limit, rad.
+    pub limit_margin: f64,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            ee_link: "flange".into(),
+            ee_offset: [0.0; 3],
+            elevation_from: "link_5".into(),
+            elevation_to: "link_6".into(),
+            elevation_mode: ElevationMode::default(),
+            elevation_smoothing: 0.1,
+            control_points: ControlPointSpec::default_set(),
+            kp_ee: 4.0,
+            kp_elevation: 2.0,
+            repulsion_ee: Repulsion::default(),
+            repulsion_cp: Repulsion::default(),
+            critical: 0.1,
+            dangerous: 0.2,
+            hysteresis: 0.01,
+            policy: Policy::default(),
+            solver: SolverKind::Tpm,
+            damping: Damping::default(),
+            dt: 0.001,
+            limit_gain: 10.0,
+            limit_margin: 0.02,
+        }
+    }
+}

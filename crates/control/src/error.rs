@@ -1,0 +1,21 @@
+use priority::PriorityError;
+
+/// What can go wrong building or stepping a [`crate::Controller`].
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ControlError {
+    #[error("the {role} names link `{link}`, which is not on the robot's chain")]
+    UnknownLink { role: String, link: String },
+    #[error("parameter `{name}` = {value}: {expected}")]
+    BadParameter {
+        name: String,
+        value: f64,
+        expected: String,
+    },
+    #[error("joint state has {found} values, the chain has {expected} joints")]
+    WrongJointCount { expected: usize, found: usize },
+    #[error("joint {joint} state is not finite ({value})")]
+    NonFiniteState { joint: usize, value: f64 },
+    #[error("priority solver: {0}")]
+    Solver(#[from] PriorityError),
+}

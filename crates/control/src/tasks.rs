@@ -1,0 +1,126 @@
+//! Geometry of the collision tasks: nearest obstacle, the direction eta and the repulsive
+//! velocities of eqs. (5), (6) and (10).
+
+use crate::config::Repulsion;
+use crate::obstacle::ObstacleField;
+use nalgebra::{Point3, Vector3};
+
+/// The nearest obstacle to a point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Nearest {
+    pub index: Option<usize>,
+    /// Signed distance to its surface (infinite when there is no obstacle).
+    pub distance: f64,
+    pub closest: Point3<f64>,
+}
+
+impl Nearest {
+    pub const NONE: Nearest = Nearest {
+        index: None,
+        distance: f64::INFINITY,
+        closest: Point3::new(0.0, 0.0, 0.0),
+    };
+}
+
+/// The nearest of all obstacles to `p` (DESIGN.md: each control point takes its nearest one).
+pub fn nearest(obstacles: &dyn ObstacleField, p: &Point3<f64>) -> Nearest {
+    let mut best = Nearest::NONE;
+    for i in 0..obstacles.len() {
+        let prox = obstacles.closest(i, p);
+        // A NaN distance never wins; a finite one always beats the initial infinity.
+        if prox.distance < best.distance {
+            best = Nearest {
+                index: Some(i),
+                distance: prox.distance,
+                closest: prox.point,
+            };
+        }
+    }
+    best
+}
+
+/// eta: the unit vector that points away from the obstacle at `p`, i.e. from the closest
+/// surface point towards `p` outside, and the reverse inside (distance < 0). At the surface
+/// itself the direction is undefined and `fallback` (last tick's eta) is returned.
+pub fn away_direction(p: &Point3<f64>, nearest: &Nearest, fallback: Vector3<f64>) -> Vector3<f64> {
+    let d = p - nearest.closest;
+    match d.try_normalize(1e-12) {
+        Some(u) if nearest.distance >= 0.0 => u,
+        Some(u) => -u,
+        None => fallback,
+    }
+}
+
+/// eq. (5) summed over every obstacle within reach (2 rho, where eq. (6) has fallen to
+/// V_max / (1 + e^(3 alpha))): r_dot_o = sum_j v(P, O_j) eta_j.
+pub fn repulsive_velocity(
+    obstacles: &dyn ObstacleField,
+    p: &Point3<f64>,
+    repulsion: &Repulsion,
+    fallback: Vector3<f64>,
+) -> Vector3<f64> {
+    let mut v = Vector3::zeros();
+    for i in 0..obstacles.len() {
+        let prox = obstacles.closest(i, p);
+        if prox.distance.is_finite() && prox.distance < 2.0 * repulsion.rho {
+            let n = Nearest {
+                index: Some(i),
+                distance: prox.distance,
+                closest: prox.point,
+            };
+            v += away_direction(p, &n, fallback) * repulsion.gain(prox.distance);
+        }
+    }
+    v
+}
+
+/// The point of the segment `a`-`b` nearest to the obstacles: golden-section search on the
+/// distance to each obstacle (convex along a segment for a convex obstacle), the nearest kept.
+/// Returns the segment parameter s in [0, 1] and the point's nearest obstacle.
+pub fn nearest_on_segment(
+    obstacles: &dyn ObstacleField,
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+) -> (f64, Nearest) {
+    const INV_PHI: f64 = 0.618_033_988_749_894_9;
+    const ITERATIONS: usize = 24;
+    let at = |s: f64| a + (b - a) * s;
+    let mut best = (0.0, Nearest::NONE);
+    for i in 0..obstacles.len() {
+        let dist = |s: f64| obstacles.closest(i, &at(s)).distance;
+        let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+        let mut x1 = hi - INV_PHI * (hi - lo);
+        let mut x2 = lo + INV_PHI * (hi - lo);
+        let (mut f1, mut f2) = (dist(x1), dist(x2));
+        for _ in 0..ITERATIONS {
+            if f1 < f2 {
+                hi = x2;
+                x2 = x1;
+                f2 = f1;
+                x1 = hi - INV_PHI * (hi - lo);
+                f1 = dist(x1);
+            } else {
+                lo = x1;
+                x1 = x2;
+                f1 = f2;
+                x2 = lo + INV_PHI * (hi - lo);
+                f2 = dist(x2);
+            }
+        }
+        // The ends are candidates too: the minimum of a convex function may sit on one.
+        for s in [0.5 * (lo + hi), 0.0, 1.0] {
+            let prox = obstacles.closest(i, &at(s));
+            if prox.distance < best.1.distance {
+                best = (
+                    s,
+                    Nearest {
+                        index: Some(i),
+                        distance: prox.distance,
+                        closest: prox.point,
+                    },
+                );
+            }
+        }
+    }
+    best
+}
