@@ -38,6 +38,11 @@ impl Damping {
         }
     }
 
+    /// Whether damping is on at all (a Cholesky test can then show `lambda = 0`).
+    pub(crate) fn is_active(&self) -> bool {
+        self.sigma_threshold > 0.0 && self.lambda_max > 0.0
+    }
+
     pub(crate) fn is_valid(&self) -> bool {
         self.sigma_threshold.is_finite()
             && self.lambda_max.is_finite()

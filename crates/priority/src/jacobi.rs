@@ -118,6 +118,32 @@ pub(crate) fn damped_coefficients(
     rank
 }
 
+/// In-place Cholesky `G = L L^T` of the `k x k` symmetric `g` (column-major, ld k; only the
+/// lower triangle is read and overwritten with L) after subtracting `shift` from its diagonal.
+/// Returns false, leaving `g` partly overwritten, unless `G - shift I` is positive definite.
+/// With `G = M M^T`, success at `shift = t^2` is exactly `sigma_min(M) > t`.
+pub(crate) fn cholesky(g: &mut [f64], k: usize, shift: f64) -> bool {
+    for j in 0..k {
+        let mut d = g[j * k + j] - shift;
+        for i in 0..j {
+            d -= g[i * k + j] * g[i * k + j];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return false;
+        }
+        let d = d.sqrt();
+        g[j * k + j] = d;
+        for r in j + 1..k {
+            let mut s = g[j * k + r];
+            for i in 0..j {
+                s -= g[i * k + r] * g[i * k + j];
+            }
+            g[j * k + r] = s / d;
+        }
+    }
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -188,6 +214,21 @@ mod tests {
             }
         }));
         check(DMatrix::zeros(3, 2));
+    }
+
+    #[test]
+    fn cholesky_succeeds_exactly_above_the_smallest_singular_value() {
+        let m = DMatrix::from_row_slice(2, 3, &[1.0, 2.0, 0.5, -0.3, 0.4, 2.0]);
+        let s_min = m.clone().svd(false, false).singular_values.min();
+        let gram = &m * m.transpose();
+        for (t, expect) in [(s_min * 0.999, true), (s_min * 1.001, false)] {
+            let mut g = gram.clone();
+            assert_eq!(cholesky(g.as_mut_slice(), 2, t * t), expect);
+        }
+        let mut g = gram.clone();
+        assert!(cholesky(g.as_mut_slice(), 2, 0.0));
+        let l = g.lower_triangle();
+        assert!((&l * l.transpose() - gram).norm() < 1e-14);
     }
 
     #[test]

@@ -46,6 +46,7 @@ pub struct Solution {
     pub(crate) states: Vec<TaskState>,
     pub(crate) ranks: Vec<usize>,
     pub(crate) sigma: Vec<f64>,
+    pub(crate) sigma_known: Vec<bool>,
     pub(crate) starts: Vec<usize>,
 }
 
@@ -74,9 +75,11 @@ impl Solution {
         &self.ranks
     }
     /// Singular values of task k's pivot block `R_kk` (TPM, Pinv) or of `A_k P_{k-1}` (SS), in
-    /// no particular order; the states come from these and the rank tolerance.
-    pub fn singular_values(&self, k: usize) -> &[f64] {
-        &self.sigma[self.starts[k]..self.starts[k + 1]]
+    /// no particular order; the states come from these and the rank tolerance. `None` where
+    /// the solver showed `sigma_min > sigma_threshold` by a Cholesky test instead (damping on,
+    /// task well conditioned: no SVD needed, the state is `Independent`).
+    pub fn singular_values(&self, k: usize) -> Option<&[f64]> {
+        self.sigma_known[k].then(|| &self.sigma[self.starts[k]..self.starts[k + 1]])
     }
     /// Task k's dependency coefficients: the `m_k x (rows above k)` block of F left of its
     /// diagonal block (§1.3); `None` unless the solver was TPM.
@@ -108,6 +111,9 @@ pub(crate) struct Workspace {
     /// TPM: copy of the blocks above the current pivot (ld max_rows).
     pub c: Vec<f64>,
     pub coef: Vec<f64>,
+    /// A task's Gram matrix and its Cholesky factor (m_k x m_k, ld m_k).
+    pub gram: Vec<f64>,
+    pub chol: Vec<f64>,
     /// SS: the projector `P_k` (n x n, ld n).
     pub p: Vec<f64>,
     pub t1: Vec<f64>,
@@ -146,6 +152,8 @@ impl Solver {
             pk: vec![0.0; mr * mr],
             c: vec![0.0; mr * mr],
             coef: vec![0.0; mr],
+            gram: vec![0.0; mr * mr],
+            chol: vec![0.0; mr * mr],
             p: vec![0.0; n * n],
             t1: vec![0.0; big],
             t2: vec![0.0; big],
@@ -161,6 +169,7 @@ impl Solver {
             states: Vec::with_capacity(max_tasks),
             ranks: Vec::with_capacity(max_tasks),
             sigma: vec![0.0; mr],
+            sigma_known: Vec::with_capacity(max_tasks),
             starts: Vec::with_capacity(max_tasks + 1),
         };
         Solver {
@@ -203,6 +212,7 @@ impl Solver {
         sol.starts.push(stack.rows());
         sol.states.clear();
         sol.ranks.clear();
+        sol.sigma_known.clear();
         match kind {
             SolverKind::Tpm => crate::tpm::solve(stack, damping, cut, &mut self.ws, sol),
             SolverKind::SicilianoSlotine => {
@@ -214,12 +224,12 @@ impl Solver {
             }
         }
         sol.has_f = kind == SolverKind::Tpm;
-        residuals(stack, sol);
+        residuals(stack, sol, &mut self.ws.t1);
         Ok(&self.sol)
     }
 
     /// Validates the stack and returns the largest row norm of A.
-    fn check(&self, stack: &Stack, damping: &Damping) -> Result<f64, PriorityError> {
+    fn check(&mut self, stack: &Stack, damping: &Damping) -> Result<f64, PriorityError> {
         if stack.n() == 0 || self.n == 0 {
             return Err(PriorityError::ZeroDof);
         }
@@ -248,50 +258,63 @@ impl Solver {
         }
         let (a, b) = stack.raw();
         let ld = stack.max_rows();
-        let mut scale2: f64 = 0.0;
-        for k in 0..stack.len() {
-            for (row, i) in stack.task_rows(k).enumerate() {
-                let mut norm2 = 0.0;
-                for col in 0..self.n {
-                    let v = a[col * ld + i];
-                    if !v.is_finite() {
-                        return Err(PriorityError::NonFinite { task: k, row, col });
-                    }
-                    norm2 += v * v;
-                }
-                if !b[i].is_finite() {
-                    return Err(PriorityError::NonFiniteTarget { task: k, row });
-                }
-                if !norm2.is_finite() {
-                    return Err(PriorityError::TooLarge { task: k, row });
-                }
-                scale2 = scale2.max(norm2);
+        let m = stack.rows();
+        let locate = |i: usize| {
+            let k = (0..stack.len())
+                .find(|&k| stack.task_rows(k).contains(&i))
+                .unwrap_or(0);
+            (k, i - stack.task_rows(k).start)
+        };
+        if let Some(i) = b[..m].iter().position(|v| !v.is_finite()) {
+            let (task, row) = locate(i);
+            return Err(PriorityError::NonFiniteTarget { task, row });
+        }
+        // Squared row norms, column by column; a non-finite entry makes its row's sum NaN/inf.
+        let norms = &mut self.ws.t2[..m];
+        norms.fill(0.0);
+        for c in 0..self.n {
+            for (s, v) in norms.iter_mut().zip(&a[c * ld..c * ld + m]) {
+                *s += v * v;
             }
+        }
+        let mut scale2: f64 = 0.0;
+        for (i, &s) in norms.iter().enumerate() {
+            if !s.is_finite() {
+                let (task, row) = locate(i);
+                return Err(match (0..self.n).find(|&c| !a[c * ld + i].is_finite()) {
+                    Some(col) => PriorityError::NonFinite { task, row, col },
+                    None => PriorityError::TooLarge { task, row },
+                });
+            }
+            scale2 = scale2.max(s);
         }
         Ok(scale2.sqrt())
     }
 }
 
-/// `||A_k x - b_k||` per task.
-fn residuals(stack: &Stack, sol: &mut Solution) {
+/// `||A_k x - b_k||` per task, with `e = A x - b` accumulated column by column in `e`.
+fn residuals(stack: &Stack, sol: &mut Solution, e: &mut [f64]) {
     let (a, b) = stack.raw();
     let ld = stack.max_rows();
-    let n = stack.n();
+    let m = stack.rows();
+    let e = &mut e[..m];
+    for (ei, bi) in e.iter_mut().zip(&b[..m]) {
+        *ei = -bi;
+    }
+    for (c, &xc) in sol.x.iter().enumerate() {
+        for (ei, ai) in e.iter_mut().zip(&a[c * ld..c * ld + m]) {
+            *ei += ai * xc;
+        }
+    }
     sol.residuals.clear();
     for k in 0..stack.len() {
-        let mut sum = 0.0;
-        for i in stack.task_rows(k) {
-            let mut e = -b[i];
-            for c in 0..n {
-                e += a[c * ld + i] * sol.x[c];
-            }
-            sum += e * e;
-        }
+        let sum: f64 = e[stack.task_rows(k)].iter().map(|v| v * v).sum();
         sol.residuals.push(sum.sqrt());
     }
 }
 
-pub(crate) fn push_state(sol: &mut Solution, rank: usize, m_k: usize) {
+pub(crate) fn push_state(sol: &mut Solution, rank: usize, m_k: usize, sigma_known: bool) {
+    sol.sigma_known.push(sigma_known);
     sol.ranks.push(rank);
     sol.states.push(TaskState::from_rank(rank, m_k));
 }

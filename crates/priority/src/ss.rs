@@ -50,45 +50,80 @@ pub(crate) fn solve(
                 }
             }
         }
-        let rank = if mk == 1 {
-            ws.v[0] = 1.0;
-            damped_coefficients(
-                &ws.blk,
-                n,
-                1,
-                damping,
-                cut,
-                &mut sol.sigma[s..s + 1],
-                &mut ws.coef,
-            )
-        } else {
-            orthogonalize(&mut ws.blk, n, mk, n, &mut ws.v, mk, tiny);
-            damped_coefficients(
-                &ws.blk,
-                n,
-                mk,
-                damping,
-                cut,
-                &mut sol.sigma[s..s + mk],
-                &mut ws.coef,
-            )
-        };
-        push_state(sol, rank, mk);
-        let x = sol.x.as_mut_slice();
-
-        // x += W diag(c) V^T (b_k - A_k x)
+        // The residual b_k - A_k x_{k-1}.
         for j in 0..mk {
             let mut e = b[s + j];
             for c in 0..n {
-                e -= a[c * lda + s + j] * x[c];
+                e -= a[c * lda + s + j] * sol.x[c];
             }
             ws.t2[j] = e;
         }
-        for j in 0..mk {
-            let t = ws.coef[j] * dot(&ws.v[j * mk..(j + 1) * mk], &ws.t2[..mk]);
-            if t != 0.0 {
-                for (xc, w) in x.iter_mut().zip(&ws.blk[j * n..(j + 1) * n]) {
-                    *xc += t * w;
+        if mk >= 2 && well_conditioned(&ws.blk, n, mk, damping, &mut ws.gram, &mut ws.chol) {
+            // lambda = 0 and M M^T = L L^T: with Z = W L^{-T} (orthonormal columns),
+            // M^# = Z L^{-1} and M^# M = Z Z^T. Z overwrites W.
+            push_state(sol, mk, mk, false);
+            let l = &ws.gram;
+            for j in 0..mk {
+                let (done, rest) = ws.blk.split_at_mut(j * n);
+                let zj = &mut rest[..n];
+                for i in 0..j {
+                    let lji = l[i * mk + j];
+                    for (z, zi) in zj.iter_mut().zip(&done[i * n..(i + 1) * n]) {
+                        *z -= lji * zi;
+                    }
+                }
+                let inv = 1.0 / l[j * mk + j];
+                zj.iter_mut().for_each(|z| *z *= inv);
+            }
+            for j in 0..mk {
+                let mut y = ws.t2[j];
+                for i in 0..j {
+                    y -= l[i * mk + j] * ws.coef[i];
+                }
+                ws.coef[j] = y / l[j * mk + j];
+            }
+            // x += Z y; below, P -= Z diag(1) Z^T.
+            let x = sol.x.as_mut_slice();
+            for j in 0..mk {
+                let yj = ws.coef[j];
+                for (xc, z) in x.iter_mut().zip(&ws.blk[j * n..(j + 1) * n]) {
+                    *xc += yj * z;
+                }
+                ws.coef[j] = 1.0;
+            }
+        } else {
+            let rank = if mk == 1 {
+                ws.v[0] = 1.0;
+                damped_coefficients(
+                    &ws.blk,
+                    n,
+                    1,
+                    damping,
+                    cut,
+                    &mut sol.sigma[s..s + 1],
+                    &mut ws.coef,
+                )
+            } else {
+                orthogonalize(&mut ws.blk, n, mk, n, &mut ws.v, mk, tiny);
+                damped_coefficients(
+                    &ws.blk,
+                    n,
+                    mk,
+                    damping,
+                    cut,
+                    &mut sol.sigma[s..s + mk],
+                    &mut ws.coef,
+                )
+            };
+            push_state(sol, rank, mk, true);
+            // x += W diag(c) V^T (b_k - A_k x)
+            let x = sol.x.as_mut_slice();
+            for j in 0..mk {
+                let t = ws.coef[j] * dot(&ws.v[j * mk..(j + 1) * mk], &ws.t2[..mk]);
+                if t != 0.0 {
+                    for (xc, w) in x.iter_mut().zip(&ws.blk[j * n..(j + 1) * n]) {
+                        *xc += t * w;
+                    }
                 }
             }
         }
@@ -116,6 +151,30 @@ pub(crate) fn solve(
             }
         }
     }
+}
+
+/// Whether damping is on and `M` (`M^T = W`, n x mk, ld n) has `sigma_min > sigma_threshold`:
+/// then `gram` holds the Cholesky factor L of `M M^T = W^T W` (lower, ld mk).
+fn well_conditioned(
+    w: &[f64],
+    n: usize,
+    mk: usize,
+    damping: &Damping,
+    gram: &mut [f64],
+    test: &mut [f64],
+) -> bool {
+    if !damping.is_active() {
+        return false;
+    }
+    for p in 0..mk {
+        for q in p..mk {
+            let g = dot(&w[p * n..(p + 1) * n], &w[q * n..(q + 1) * n]);
+            gram[p * mk + q] = g;
+            test[p * mk + q] = g;
+        }
+    }
+    let t = damping.sigma_threshold;
+    crate::jacobi::cholesky(test, mk, t * t) && crate::jacobi::cholesky(gram, mk, 0.0)
 }
 
 /// `x = A^# b` for the whole stack as one block, damped like a single task: with the Jacobi

@@ -23,8 +23,10 @@ use crate::solver::{Solution, Workspace, push_state};
 use crate::{Damping, Stack};
 
 /// Fraction of a column's norm below which Gram–Schmidt orthogonalizes a second time
-/// (Daniel–Gragg–Kaufman–Stewart: "twice is enough").
-const REORTHOGONALIZE: f64 = std::f64::consts::FRAC_1_SQRT_2;
+/// ("twice is enough"; Rutishauser's factor 10: one pass that cancels less than that loses at
+/// most about 10 eps of orthogonality, and every dependent column, whose norm cancels to
+/// rounding, always gets the second pass).
+const REORTHOGONALIZE: f64 = 0.1;
 
 pub(crate) fn solve(
     stack: &Stack,
@@ -129,18 +131,22 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
     for k in 0..stack.len() {
         let rows = stack.task_rows(k);
         let (s, mk) = (rows.start, rows.len());
-        // P_k = V diag(coef) W^T for R_kk = W V^T.
-        let rank = if mk == 1 {
+        // P_k = R_kk^# (damped), for R_kk = W V^T: V diag(coef) W^T; R_kk^{-1} when the
+        // Cholesky test shows sigma_min > sigma_threshold (so lambda = 0).
+        let (rank, known) = if mk == 1 {
             let r = ws.g[s * mr + s];
             let sigma = r.abs();
             sol.sigma[s] = sigma;
             if sigma > cut {
                 ws.pk[0] = r / (r * r + damping.lambda_squared(sigma));
-                1
+                (1, true)
             } else {
                 ws.pk[0] = 0.0;
-                0
+                (0, true)
             }
+        } else if well_conditioned(&ws.g, mr, s, mk, damping, &mut ws.chol) {
+            upper_inverse(&ws.g, mr, s, mk, &mut ws.pk);
+            (mk, false)
         } else {
             for c in 0..mk {
                 for r in 0..mk {
@@ -166,9 +172,9 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
                     ws.pk[bcol * mk + a] = sum;
                 }
             }
-            rank
+            (rank, true)
         };
-        push_state(sol, rank, mk);
+        push_state(sol, rank, mk, known);
 
         // w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i)
         for j in 0..mk {
@@ -180,15 +186,22 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
         }
 
         // Block row k <- P_k (block row k), columns s..m (the rest is zero).
-        for c in s..m {
-            let col = &mut ws.g[c * mr..c * mr + m];
-            ws.t1[..mk].copy_from_slice(&col[s..s + mk]);
-            for a in 0..mk {
-                let mut sum = 0.0;
-                for j in 0..mk {
-                    sum += ws.pk[j * mk + a] * ws.t1[j];
+        if mk == 1 {
+            let p = ws.pk[0];
+            for c in s..m {
+                ws.g[c * mr + s] *= p;
+            }
+        } else {
+            for c in s..m {
+                let col = &mut ws.g[c * mr..c * mr + m];
+                ws.t1[..mk].copy_from_slice(&col[s..s + mk]);
+                for a in 0..mk {
+                    let mut sum = 0.0;
+                    for j in 0..mk {
+                        sum += ws.pk[j * mk + a] * ws.t1[j];
+                    }
+                    col[s + a] = sum;
                 }
-                col[s + a] = sum;
             }
         }
 
@@ -209,6 +222,52 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
                     }
                 }
             }
+        }
+    }
+}
+
+/// Whether damping is on and the pivot `R_kk` (rows and columns `s..s + mk` of the upper
+/// triangular `g`, ld `mr`) has `sigma_min > sigma_threshold`: Cholesky of
+/// `R_kk^T R_kk - threshold^2 I`.
+fn well_conditioned(
+    g: &[f64],
+    mr: usize,
+    s: usize,
+    mk: usize,
+    damping: &Damping,
+    chol: &mut [f64],
+) -> bool {
+    if !damping.is_active() {
+        return false;
+    }
+    for b in 0..mk {
+        for a in b..mk {
+            // (R^T R)[a, b] = sum_{r <= b} R[r, a] R[r, b]
+            let mut sum = 0.0;
+            for r in 0..=b {
+                sum += g[(s + a) * mr + s + r] * g[(s + b) * mr + s + r];
+            }
+            chol[b * mk + a] = sum;
+        }
+    }
+    let t = damping.sigma_threshold;
+    crate::jacobi::cholesky(chol, mk, t * t)
+}
+
+/// `X = R_kk^{-1}` (upper triangular, column-major ld mk) of the nonsingular upper triangular
+/// block at `(s, s)` of `g`.
+fn upper_inverse(g: &[f64], mr: usize, s: usize, mk: usize, x: &mut [f64]) {
+    let r = |i: usize, j: usize| g[(s + j) * mr + s + i];
+    for b in 0..mk {
+        let col = &mut x[b * mk..(b + 1) * mk];
+        col.fill(0.0);
+        col[b] = 1.0 / r(b, b);
+        for a in (0..b).rev() {
+            let mut sum = 0.0;
+            for j in a + 1..=b {
+                sum += r(a, j) * col[j];
+            }
+            col[a] = -sum / r(a, a);
         }
     }
 }

@@ -29,7 +29,7 @@ fn compare(kind: Kind, seed: u64) -> (f64, Option<f64>) {
         .unwrap();
     let ss = sol.x().clone_owned();
     let well_conditioned = (0..dims.len())
-        .flat_map(|k| sol.singular_values(k).iter().copied())
+        .flat_map(|k| sol.singular_values(k).unwrap().iter().copied())
         .all(|s| s < 1e-8 * scale(&a) || s > 1e-3 * scale(&a));
     let d_ref = well_conditioned.then(|| {
         let reference = reference_ss(&a, &b, &dims, 1e-10 * scale(&a));
