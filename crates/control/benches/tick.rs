@@ -1,1 +1,97 @@
-fn main() {}
+//! One full control tick: kinematics, tasks, costs, reordering and the prioritized solve, for
+//! the seed stack (end-effector, elevation, and the control points) with one obstacle.
+
+use control::{
+    Controller, ControllerConfig, ObstacleField, Policy, Proximity, TimeLaw, Trajectory,
+};
+use criterion::{Criterion, criterion_group, criterion_main};
+use kinematics::Chain;
+use nalgebra::{Point3, Vector3};
+use priority::SolverKind;
+use std::hint::black_box;
+
+struct Ball(Point3<f64>, f64);
+
+impl ObstacleField for Ball {
+    fn len(&self) -> usize {
+        1
+    }
+    fn closest(&self, _: usize, p: &Point3<f64>) -> Proximity {
+        let d = p - self.0;
+        let n = d.norm();
+        Proximity {
+            point: self.0 + d * (self.1 / n),
+            distance: n - self.1,
+        }
+    }
+    fn name(&self, _: usize) -> &str {
+        "ball"
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/lwr4.urdf");
+    let chain = Chain::from_urdf_file(std::path::Path::new(path), "link_0", "flange").unwrap();
+    let q = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
+    let start = Point3::new(0.2103, -0.0572, 1.0378);
+    let circle = Trajectory::circle_through(
+        start,
+        0.15,
+        Vector3::x(),
+        Vector3::z(),
+        TimeLaw::Quintic { duration: 8.0 },
+    )
+    .unwrap();
+    // Beside the elbow: the elbow is dangerous, so every policy has a collision task in the stack.
+    let ball = Ball(Point3::new(0.4226, 0.0512, 0.6164), 0.04);
+    let mut group = c.benchmark_group("control_tick");
+    for (name, policy, solver, points) in [
+        (
+            "seed_report_points_on_danger_tpm",
+            Policy::OnDanger,
+            SolverKind::Tpm,
+            control::ControlPointSpec::report_set(),
+        ),
+        (
+            "seed_report_points_always_tpm",
+            Policy::Always,
+            SolverKind::Tpm,
+            control::ControlPointSpec::report_set(),
+        ),
+        (
+            "default_points_always_tpm",
+            Policy::Always,
+            SolverKind::Tpm,
+            control::ControlPointSpec::default_set(),
+        ),
+        (
+            "default_points_always_ss",
+            Policy::Always,
+            SolverKind::SicilianoSlotine,
+            control::ControlPointSpec::default_set(),
+        ),
+    ] {
+        let cfg = ControllerConfig {
+            policy,
+            solver,
+            control_points: points,
+            ..ControllerConfig::default()
+        };
+        let mut controller = Controller::new(chain.clone(), cfg, circle).unwrap();
+        let mut t = 0.0;
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                t += 1e-3;
+                if t > 9.0 {
+                    t = 0.0;
+                }
+                let r = controller.step(black_box(t), black_box(&q), &ball).unwrap();
+                black_box(r.qdot_cmd[0]);
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -146,6 +146,10 @@ pub struct ControllerConfig {
     pub hysteresis: f64,
     pub policy: Policy,
     pub solver: SolverKind,
+    /// Damping of every pivot block. Default lambda_max 0.07 (threshold 0.099): measured in the
+    /// kinematic loop with a ball beside the elbow, 0.035 let the always policy command the
+    /// wrist past its velocity limit (scale 0.12, 0.12 m tracking error); 0.07 kept the scale
+    /// above 0.74 and the error near 1 mm; 0.15 over-damped the end-effector (1 cm).
     pub damping: Damping,
     /// Control period, s: used to keep the next position inside the joint limits.
     pub dt: f64,
@@ -163,7 +167,7 @@ impl Default for ControllerConfig {
             elevation_from: "link_5".into(),
             elevation_to: "link_6".into(),
             elevation_mode: ElevationMode::default(),
-            elevation_smoothing: 0.1,
+            elevation_smoothing: 0.05,
             control_points: ControlPointSpec::default_set(),
             kp_ee: 4.0,
             kp_elevation: 2.0,
@@ -174,7 +178,7 @@ impl Default for ControllerConfig {
             hysteresis: 0.01,
             policy: Policy::default(),
             solver: SolverKind::Tpm,
-            damping: Damping::default(),
+            damping: Damping::with_lambda_max(0.07),
             dt: 0.001,
             limit_gain: 10.0,
             limit_margin: 0.02,

@@ -200,7 +200,7 @@ impl Controller {
                 },
             })
             .map(|mut b| {
-                if !(b.velocity > 0.0) {
+                if b.velocity.is_nan() || b.velocity <= 0.0 {
                     b.velocity = f64::INFINITY;
                 }
                 b
@@ -535,7 +535,7 @@ impl Controller {
             let a = &self.task_a[task];
             let mut sq = 0.0;
             for r in 0..a.nrows() {
-                let row = a.row(r).dot(&rec.qdot_cmd.transpose());
+                let row: f64 = (0..n).map(|j| a[(r, j)] * rec.qdot_cmd[j]).sum();
                 sq += (row - self.task_b[task][r]).powi(2);
             }
             tr.residual = sq.sqrt();
