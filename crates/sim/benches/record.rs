@@ -1,0 +1,208 @@
+//! Cost of recording one tick (`Recorder::log_tick`, amortised over chunk compression and
+//! writes), next to the cost of the controller step it records; and the log size per
+//! simulated second at dt = 1 ms.
+//!
+//!     cargo bench -p sim --bench record
+
+use control::{Controller, ControllerConfig, TickRecord, TimeLaw, Trajectory};
+use criterion::{Criterion, criterion_group, criterion_main};
+use kinematics::{Chain, KinematicsData, Robot, forward_kinematics};
+use nalgebra::{Isometry3, Point3, Vector3};
+use sim::obstacles::{ObstacleSet, ObstacleShape, ObstacleSpec};
+use sim::{RecordOptions, Recorder, RecordingSetup, TickFrame};
+use std::hint::black_box;
+use std::path::{Path, PathBuf};
+
+const DT: f64 = 0.001;
+const Q0: [f64; 7] = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
+
+struct Fixture {
+    urdf_text: String,
+    robot: Robot,
+    chain: Chain,
+    specs: Vec<ObstacleSpec>,
+    path: Vec<Point3<f64>>,
+    controller: Controller,
+    set: ObstacleSet,
+}
+
+fn fixture() -> Fixture {
+    let urdf_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/lwr4.urdf");
+    let urdf_text = std::fs::read_to_string(urdf_path).unwrap();
+    let robot = kinematics::parse_urdf(&urdf_text).unwrap();
+    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
+    let mut data = KinematicsData::new(&chain);
+    forward_kinematics(&chain, &mut data, &Q0);
+    let ee0 = data
+        .frame_pose(chain.frame("flange").unwrap())
+        .translation
+        .vector;
+    let trajectory = Trajectory::circle_through(
+        Point3::from(ee0),
+        0.15,
+        Vector3::z(),
+        Vector3::x(),
+        TimeLaw::Quintic { duration: 8.0 },
+    )
+    .unwrap();
+    let config = ControllerConfig {
+        dt: DT,
+        ..Default::default()
+    };
+    let controller = Controller::new(chain.clone(), config, trajectory).unwrap();
+    // The two-obstacle cluttered scene of DESIGN.md.
+    let specs = vec![
+        ObstacleSpec {
+            name: "upper".into(),
+            shape: ObstacleShape::Ball { radius: 0.04 },
+            position: [0.44, -0.05, 0.93],
+            rpy: [0.0; 3],
+            motion: None,
+        },
+        ObstacleSpec {
+            name: "lower".into(),
+            shape: ObstacleShape::Ball { radius: 0.04 },
+            position: [0.30, 0.36, 0.50],
+            rpy: [0.0; 3],
+            motion: None,
+        },
+    ];
+    let set = ObstacleSet::new(&specs);
+    Fixture {
+        urdf_text,
+        robot,
+        chain,
+        path: trajectory.polyline(256),
+        specs,
+        controller,
+        set,
+    }
+}
+
+fn out(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!(
+        "tpm-bench-record-{name}-{}.mcap",
+        std::process::id()
+    ))
+}
+
+fn recorder(f: &Fixture, path: &Path, options: &RecordOptions) -> Recorder {
+    let setup = RecordingSetup {
+        robot: &f.robot,
+        urdf_text: &f.urdf_text,
+        chain: &f.chain,
+        obstacles: &f.specs,
+        path: &f.path,
+        critical: 0.1,
+        dangerous: 0.2,
+        scene_text: "",
+        metadata: &[],
+        start_offset_ns: 1_767_225_600_000_000_000,
+    };
+    Recorder::create_with(path, &setup, options).unwrap()
+}
+
+/// Runs `seconds` of the kinematic loop, recording every tick; returns the file size.
+fn record_seconds(f: &mut Fixture, seconds: f64, options: &RecordOptions) -> u64 {
+    let path = out("size");
+    let mut rec = recorder(f, &path, options);
+    let mut q = Q0.to_vec();
+    let poses: Vec<Isometry3<f64>> = (0..f.specs.len()).map(|i| f.set.pose(i)).collect();
+    let ticks = (seconds / DT).round() as usize;
+    for k in 0..ticks {
+        let t = k as f64 * DT;
+        f.controller.step(t, &q, &f.set).unwrap();
+        let record = f.controller.record();
+        let qdot: Vec<f64> = record.qdot_cmd.iter().copied().collect();
+        rec.log_tick(&TickFrame {
+            t,
+            q: &q,
+            qdot_measured: &qdot,
+            qdot_applied: &qdot,
+            kinematics: f.controller.kinematics(),
+            obstacle_poses: &poses,
+            record,
+        })
+        .unwrap();
+        for (qi, v) in q.iter_mut().zip(&qdot) {
+            *qi += v * DT;
+        }
+    }
+    let bytes = rec.finish().unwrap().bytes;
+    std::fs::remove_file(path).ok();
+    bytes
+}
+
+fn bench(c: &mut Criterion) {
+    let mut f = fixture();
+    let variants = [
+        ("zstd1_inline", RecordOptions::default()),
+        (
+            "zstd3_inline",
+            RecordOptions {
+                compression_level: 3,
+                ..Default::default()
+            },
+        ),
+        (
+            "zstd1_worker",
+            RecordOptions {
+                compression_threads: 1,
+                ..Default::default()
+            },
+        ),
+    ];
+    for (name, options) in &variants {
+        // The static part (URDF, scene, shells) is about 60 kB; 9 s of run on top of it.
+        let full = record_seconds(&mut fixture(), 9.0, options);
+        let base = record_seconds(&mut fixture(), 0.0, options);
+        println!(
+            "record/{name}: log size {:.1} kB per simulated second at dt = 1 ms ({} B for 9 s, {} B static)",
+            (full - base) as f64 / 9.0 / 1e3,
+            full,
+            base
+        );
+    }
+
+    let mut q = Q0.to_vec();
+    let record: TickRecord = f.controller.step(0.5, &q, &f.set).unwrap().clone();
+    let kin = f.controller.kinematics().clone();
+    let poses: Vec<Isometry3<f64>> = (0..f.specs.len()).map(|i| f.set.pose(i)).collect();
+    let qdot = vec![0.01; 7];
+    let mut group = c.benchmark_group("record");
+    for (name, options) in &variants {
+        let path = out(name);
+        let mut rec = recorder(&f, &path, options);
+        let mut t = 0.0;
+        group.bench_function(format!("log_tick/{name}"), |b| {
+            b.iter(|| {
+                t += DT;
+                rec.log_tick(black_box(&TickFrame {
+                    t,
+                    q: &q,
+                    qdot_measured: &qdot,
+                    qdot_applied: &qdot,
+                    kinematics: &kin,
+                    obstacle_poses: &poses,
+                    record: &record,
+                }))
+                .unwrap()
+            })
+        });
+        rec.finish().unwrap();
+        std::fs::remove_file(path).ok();
+    }
+    // The tick being recorded, for the ratio (physics comes on top: benches/physics.rs).
+    let mut t = 0.0;
+    group.bench_function("controller_step", |b| {
+        b.iter(|| {
+            t += DT;
+            let r = f.controller.step(t, black_box(&q), &f.set).unwrap();
+            q[6] += 1e-9 * r.qdot_cmd[0];
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,828 @@
+//! The MCAP recorder, read back by an independent route: the `mcap` crate's reader, a
+//! protobuf decoder driven only by the schema stored in the file, and (when installed) the
+//! Python validator of `../shared/tools/mcap-check`.
+//!
+//! The run: the LWR4 of `robots/lwr4.urdf` driven by the real controller in a kinematic loop
+//! (q += q_dot dt) among a ball, a moving cuboid and a capsule.
+
+use control::{Controller, ControllerConfig, TickRecord, TimeLaw, Trajectory};
+use foxglove::prost_types::{
+    DescriptorProto, FileDescriptorSet, field_descriptor_proto::Label, field_descriptor_proto::Type,
+};
+use kinematics::{Chain, KinematicsData, Robot, forward_kinematics};
+use nalgebra::{Isometry3, Point3, Vector3};
+use prost::Message as _;
+use sim::obstacles::{Motion, ObstacleSet, ObstacleShape, ObstacleSpec};
+use sim::{RecordError, RecordStats, Recorder, RecordingSetup, RunEnd, TickFrame};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+const DT: f64 = 0.005;
+const TICKS: usize = 120;
+const OFFSET_NS: u64 = 1_767_225_600_000_000_000; // 2026-01-01T00:00:00Z
+const PER_TICK: [&str; 7] = [
+    "/tf",
+    "/joint_states",
+    "/command",
+    "/control/tasks",
+    "/control/distances",
+    "/control/priority",
+    "/scene/desired",
+];
+const STATIC: [&str; 4] = [
+    "/robot_description",
+    "/scene/robot",
+    "/scene/obstacles",
+    "/scene/path",
+];
+const Q0: [f64; 7] = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
+
+fn urdf_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/lwr4.urdf")
+}
+
+fn out_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("record-{name}.mcap"))
+}
+
+fn obstacles() -> Vec<ObstacleSpec> {
+    vec![
+        ObstacleSpec {
+            name: "ball".into(),
+            shape: ObstacleShape::Ball { radius: 0.04 },
+            position: [0.48, 0.06, 0.63],
+            rpy: [0.0; 3],
+            motion: None,
+        },
+        ObstacleSpec {
+            name: "crate".into(),
+            shape: ObstacleShape::Cuboid {
+                half_extents: [0.05, 0.08, 0.03],
+            },
+            position: [0.3, -0.4, 0.5],
+            rpy: [0.0, 0.0, 0.3],
+            motion: Some(Motion::Linear {
+                velocity: [0.0, 0.1, 0.0],
+            }),
+        },
+        ObstacleSpec {
+            name: "post".into(),
+            shape: ObstacleShape::Capsule {
+                radius: 0.03,
+                half_height: 0.2,
+            },
+            position: [-0.4, 0.3, 0.4],
+            rpy: [0.2, 0.0, 0.0],
+            motion: None,
+        },
+    ]
+}
+
+/// What the run fed the recorder, to compare the file with.
+struct Run {
+    stats: RecordStats,
+    times: Vec<f64>,
+    q: Vec<Vec<f64>>,
+    records: Vec<TickRecord>,
+    obstacle_poses: Vec<Vec<Isometry3<f64>>>,
+    chain: Chain,
+}
+
+fn record_run(path: &Path, end: RunEnd) -> Run {
+    let urdf_text = std::fs::read_to_string(urdf_path()).unwrap();
+    let robot: Robot = kinematics::parse_urdf(&urdf_text).unwrap();
+    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
+    let mut data = KinematicsData::new(&chain);
+    forward_kinematics(&chain, &mut data, &Q0);
+    let ee0 = data
+        .frame_pose(chain.frame("flange").unwrap())
+        .translation
+        .vector;
+    let trajectory = Trajectory::circle_through(
+        Point3::from(ee0),
+        0.15,
+        Vector3::z(),
+        Vector3::x(),
+        TimeLaw::Quintic {
+            duration: DT * TICKS as f64,
+        },
+    )
+    .unwrap();
+    let config = ControllerConfig {
+        dt: DT,
+        ..Default::default()
+    };
+    let (critical, dangerous) = (config.critical, config.dangerous);
+    let mut controller = Controller::new(chain.clone(), config, trajectory).unwrap();
+    let specs = obstacles();
+    let mut set = ObstacleSet::new(&specs);
+    let path_points = trajectory.polyline(64);
+    let metadata = vec![
+        ("solver".to_string(), "tpm".to_string()),
+        ("policy".to_string(), "always".to_string()),
+    ];
+    let setup = RecordingSetup {
+        robot: &robot,
+        urdf_text: &urdf_text,
+        chain: &chain,
+        obstacles: &specs,
+        path: &path_points,
+        critical,
+        dangerous,
+        scene_text: "# a test scene\n",
+        metadata: &metadata,
+        start_offset_ns: OFFSET_NS,
+    };
+    let mut recorder = Recorder::create(path, &setup).unwrap();
+    let mut run = Run {
+        stats: RecordStats {
+            messages: 0,
+            ticks: 0,
+            bytes: 0,
+            chunks: 0,
+            t_end: 0.0,
+            skipped_meshes: 0,
+        },
+        times: Vec::new(),
+        q: Vec::new(),
+        records: Vec::new(),
+        obstacle_poses: Vec::new(),
+        chain: chain.clone(),
+    };
+    let mut q = Q0.to_vec();
+    let mut qdot_measured = vec![0.0; 7];
+    for k in 0..TICKS {
+        let t = k as f64 * DT;
+        set.set_time(t);
+        let poses: Vec<Isometry3<f64>> = (0..specs.len()).map(|i| set.pose(i)).collect();
+        let record = controller.step(t, &q, &set).unwrap().clone();
+        let applied: Vec<f64> = record.qdot_cmd.iter().map(|v| 0.99 * v).collect();
+        recorder
+            .log_tick(&TickFrame {
+                t,
+                q: &q,
+                qdot_measured: &qdot_measured,
+                qdot_applied: &applied,
+                kinematics: controller.kinematics(),
+                obstacle_poses: &poses,
+                record: &record,
+            })
+            .unwrap();
+        run.times.push(t);
+        run.q.push(q.clone());
+        run.obstacle_poses.push(poses);
+        for (qi, v) in q.iter_mut().zip(&applied) {
+            *qi += v * DT;
+        }
+        qdot_measured = applied;
+        run.records.push(record);
+    }
+    run.stats = recorder.finish_with(end).unwrap();
+    run
+}
+
+// ---- an independent protobuf reader, driven by the FileDescriptorSet in the file ----------
+
+#[derive(Clone, Debug)]
+enum Value {
+    Int(u64),
+    F64(f64),
+    Bytes(Vec<u8>),
+    Msg(Dyn),
+}
+
+/// A decoded message: field name -> values in wire order (repeated fields have several).
+#[derive(Clone, Debug, Default)]
+struct Dyn {
+    type_name: String,
+    fields: BTreeMap<String, Vec<Value>>,
+}
+
+impl Dyn {
+    fn all(&self, name: &str) -> &[Value] {
+        self.fields.get(name).map_or(&[], |v| v.as_slice())
+    }
+    fn f64(&self, name: &str) -> f64 {
+        match self.all(name).last() {
+            Some(Value::F64(x)) => *x,
+            None => 0.0,
+            v => panic!("{name}: not a double: {v:?}"),
+        }
+    }
+    fn opt_f64(&self, name: &str) -> Option<f64> {
+        self.fields.contains_key(name).then(|| self.f64(name))
+    }
+    fn f64s(&self, name: &str) -> Vec<f64> {
+        self.all(name)
+            .iter()
+            .map(|v| match v {
+                Value::F64(x) => *x,
+                v => panic!("{name}: not a double: {v:?}"),
+            })
+            .collect()
+    }
+    fn int(&self, name: &str) -> u64 {
+        match self.all(name).last() {
+            Some(Value::Int(x)) => *x,
+            None => 0,
+            v => panic!("{name}: not an integer: {v:?}"),
+        }
+    }
+    fn bools(&self, name: &str) -> Vec<bool> {
+        self.all(name)
+            .iter()
+            .map(|v| matches!(v, Value::Int(1)))
+            .collect()
+    }
+    fn string(&self, name: &str) -> String {
+        match self.all(name).last() {
+            Some(Value::Bytes(b)) => String::from_utf8(b.clone()).unwrap(),
+            None => String::new(),
+            v => panic!("{name}: not a string: {v:?}"),
+        }
+    }
+    fn strings(&self, name: &str) -> Vec<String> {
+        self.all(name)
+            .iter()
+            .map(|v| match v {
+                Value::Bytes(b) => String::from_utf8(b.clone()).unwrap(),
+                v => panic!("{name}: not a string: {v:?}"),
+            })
+            .collect()
+    }
+    fn msg(&self, name: &str) -> Dyn {
+        match self.all(name).last() {
+            Some(Value::Msg(m)) => m.clone(),
+            None => Dyn::default(),
+            v => panic!("{name}: not a message: {v:?}"),
+        }
+    }
+    fn msgs(&self, name: &str) -> Vec<Dyn> {
+        self.all(name)
+            .iter()
+            .map(|v| match v {
+                Value::Msg(m) => m.clone(),
+                v => panic!("{name}: not a message: {v:?}"),
+            })
+            .collect()
+    }
+    fn vec3(&self, name: &str) -> Vector3<f64> {
+        let m = self.msg(name);
+        Vector3::new(m.f64("x"), m.f64("y"), m.f64("z"))
+    }
+    /// Every `google.protobuf.Timestamp` in the message tree, as ns.
+    fn timestamps(&self, out: &mut Vec<u64>) {
+        if self.type_name == ".google.protobuf.Timestamp" {
+            out.push(self.int("seconds") * 1_000_000_000 + self.int("nanos"));
+            return;
+        }
+        for values in self.fields.values() {
+            for v in values {
+                if let Value::Msg(m) = v {
+                    m.timestamps(out);
+                }
+            }
+        }
+    }
+}
+
+/// Message types by full name (".pkg.Type", nested ".pkg.Type.Inner").
+struct Pool(HashMap<String, DescriptorProto>);
+
+impl Pool {
+    fn new(schema: &[u8]) -> Pool {
+        fn add(map: &mut HashMap<String, DescriptorProto>, prefix: &str, d: &DescriptorProto) {
+            let name = format!("{prefix}.{}", d.name());
+            for n in &d.nested_type {
+                add(map, &name, n);
+            }
+            map.insert(name, d.clone());
+        }
+        let set = FileDescriptorSet::decode(schema).expect("schema is a FileDescriptorSet");
+        let mut map = HashMap::new();
+        for f in &set.file {
+            let prefix = if f.package().is_empty() {
+                String::new()
+            } else {
+                format!(".{}", f.package())
+            };
+            for d in &f.message_type {
+                add(&mut map, &prefix, d);
+            }
+        }
+        Pool(map)
+    }
+
+    /// Protobuf name resolution: absolute (".a.B") as is; relative names from the innermost
+    /// enclosing scope outwards.
+    fn resolve(&self, scope: &str, name: &str) -> Result<String, String> {
+        if name.starts_with('.') {
+            return Ok(name.to_string());
+        }
+        let mut scope = scope;
+        loop {
+            let candidate = format!("{scope}.{name}");
+            if self.0.contains_key(&candidate) {
+                return Ok(candidate);
+            }
+            match scope.rfind('.') {
+                Some(i) => scope = &scope[..i],
+                None => return Err(format!("cannot resolve {name}")),
+            }
+        }
+    }
+
+    fn decode(&self, type_name: &str, mut buf: &[u8]) -> Result<Dyn, String> {
+        let desc = self
+            .0
+            .get(type_name)
+            .ok_or_else(|| format!("unknown type {type_name}"))?;
+        let mut out = Dyn {
+            type_name: type_name.to_string(),
+            fields: BTreeMap::new(),
+        };
+        while !buf.is_empty() {
+            let key = varint(&mut buf)?;
+            let (number, wire) = ((key >> 3) as i32, key & 7);
+            let field = desc
+                .field
+                .iter()
+                .find(|f| f.number() == number)
+                .ok_or_else(|| format!("{type_name}: unknown field {number}"))?;
+            let ty = field.r#type();
+            let values = out.fields.entry(field.name().to_string()).or_default();
+            let scalar_wire = match ty {
+                Type::Double | Type::Fixed64 | Type::Sfixed64 => 1,
+                Type::Float | Type::Fixed32 | Type::Sfixed32 => 5,
+                Type::String | Type::Bytes | Type::Message => 2,
+                _ => 0,
+            };
+            let packed = wire == 2 && scalar_wire != 2 && field.label() == Label::Repeated;
+            if wire != scalar_wire && !packed {
+                return Err(format!(
+                    "{type_name}.{}: wire type {wire}, schema wants {scalar_wire}",
+                    field.name()
+                ));
+            }
+            let one = |b: &mut &[u8]| -> Result<Value, String> {
+                Ok(match scalar_wire {
+                    0 if matches!(ty, Type::Sint32 | Type::Sint64) => {
+                        let z = varint(b)?;
+                        Value::Int(((z >> 1) as i64 ^ -((z & 1) as i64)) as u64)
+                    }
+                    0 => Value::Int(varint(b)?),
+                    1 => Value::F64(f64::from_le_bytes(take(b, 8)?.try_into().unwrap())),
+                    5 => Value::Int(u32::from_le_bytes(take(b, 4)?.try_into().unwrap()).into()),
+                    _ => {
+                        let len = varint(b)? as usize;
+                        let bytes = take(b, len)?;
+                        if ty == Type::Message {
+                            Value::Msg(
+                                self.decode(&self.resolve(type_name, field.type_name())?, bytes)?,
+                            )
+                        } else {
+                            Value::Bytes(bytes.to_vec())
+                        }
+                    }
+                })
+            };
+            if packed {
+                let len = varint(&mut buf)? as usize;
+                let mut inner = take(&mut buf, len)?;
+                while !inner.is_empty() {
+                    values.push(one(&mut inner)?);
+                }
+            } else {
+                values.push(one(&mut buf)?);
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn varint(b: &mut &[u8]) -> Result<u64, String> {
+    let mut x = 0u64;
+    for shift in (0..64).step_by(7) {
+        let (&byte, rest) = b.split_first().ok_or("truncated varint")?;
+        *b = rest;
+        x |= u64::from(byte & 0x7f) << shift;
+        if byte & 0x80 == 0 {
+            return Ok(x);
+        }
+    }
+    Err("varint too long".into())
+}
+
+fn take<'a>(b: &mut &'a [u8], n: usize) -> Result<&'a [u8], String> {
+    if b.len() < n {
+        return Err(format!("truncated: need {n}, have {}", b.len()));
+    }
+    let (head, rest) = b.split_at(n);
+    *b = rest;
+    Ok(head)
+}
+
+/// Every message of the file, decoded: (topic, log time, publish time, message).
+fn read_all(path: &Path) -> Vec<(String, u64, u64, Dyn)> {
+    let bytes = std::fs::read(path).unwrap();
+    let mut pools: HashMap<u16, Pool> = HashMap::new();
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .expect("every channel has a schema");
+        assert_eq!(schema.encoding, "protobuf", "{}", m.channel.topic);
+        assert_eq!(m.channel.message_encoding, "protobuf");
+        let pool = pools
+            .entry(m.channel.id)
+            .or_insert_with(|| Pool::new(&schema.data));
+        let msg = pool
+            .decode(&format!(".{}", schema.name), &m.data)
+            .unwrap_or_else(|e| panic!("{} @ {}: {e}", m.channel.topic, m.log_time));
+        out.push((m.channel.topic.clone(), m.log_time, m.publish_time, msg));
+    }
+    out
+}
+
+fn by_topic(all: &[(String, u64, u64, Dyn)], topic: &str) -> Vec<(u64, Dyn)> {
+    all.iter()
+        .filter(|(t, ..)| t == topic)
+        .map(|(_, lt, _, m)| (*lt, m.clone()))
+        .collect()
+}
+
+fn ns(t: f64) -> u64 {
+    OFFSET_NS + (t * 1e9).round() as u64
+}
+
+// ---- the tests ------------------------------------------------------------------------------
+
+#[test]
+fn every_per_tick_topic_has_one_message_per_tick_and_static_topics_one() {
+    let path = out_path("counts");
+    let run = record_run(&path, RunEnd::Completed);
+    let all = read_all(&path);
+    for topic in PER_TICK {
+        assert_eq!(by_topic(&all, topic).len(), TICKS, "{topic}");
+    }
+    for topic in STATIC {
+        assert_eq!(by_topic(&all, topic).len(), 1, "{topic}");
+    }
+    assert_eq!(all.len() as u64, run.stats.messages);
+    assert_eq!(run.stats.ticks, TICKS as u64);
+    assert_eq!(run.stats.bytes, std::fs::metadata(&path).unwrap().len());
+
+    // The summary agrees (chunk indexes present: the file is seekable).
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    let stats = summary.stats.expect("statistics");
+    assert_eq!(stats.message_count, all.len() as u64);
+    assert!(!summary.chunk_indexes.is_empty());
+    assert!(
+        summary
+            .chunk_indexes
+            .iter()
+            .all(|c| c.compression == "zstd")
+    );
+}
+
+#[test]
+fn log_times_and_every_timestamp_are_the_simulation_clock_plus_the_offset() {
+    let path = out_path("clock");
+    let run = record_run(&path, RunEnd::Completed);
+    let all = read_all(&path);
+    for topic in PER_TICK {
+        let msgs = by_topic(&all, topic);
+        for ((lt, _), &t) in msgs.iter().zip(&run.times) {
+            assert_eq!(*lt, ns(t), "{topic} at t = {t}");
+        }
+    }
+    for (topic, lt, pt, msg) in &all {
+        assert_eq!(lt, pt, "{topic}: publish time");
+        let mut stamps = Vec::new();
+        msg.timestamps(&mut stamps);
+        if topic != "/robot_description" {
+            assert!(!stamps.is_empty(), "{topic} has no timestamp");
+        }
+        assert!(stamps.iter().all(|s| s == lt), "{topic} @ {lt}: {stamps:?}");
+        if STATIC.contains(&topic.as_str()) {
+            assert_eq!(*lt, OFFSET_NS, "{topic}");
+        }
+    }
+}
+
+/// Composing the logged transforms from `world` down the chain gives forward kinematics of the
+/// logged joint positions; obstacle frames are their scene poses.
+#[test]
+fn tf_composes_to_the_forward_kinematics_of_the_logged_joint_states() {
+    let path = out_path("tf");
+    let run = record_run(&path, RunEnd::Completed);
+    let all = read_all(&path);
+    let tf = by_topic(&all, "/tf");
+    let js = by_topic(&all, "/joint_states");
+    let mut data = KinematicsData::new(&run.chain);
+    let joint_names: Vec<&str> = run.chain.joints().iter().map(|j| j.name.as_str()).collect();
+    for k in 0..TICKS {
+        let joints = js[k].1.msgs("joints");
+        let names: Vec<String> = joints.iter().map(|j| j.string("name")).collect();
+        assert_eq!(names, joint_names);
+        let q: Vec<f64> = joints.iter().map(|j| j.f64("position")).collect();
+        assert_eq!(q, run.q[k]);
+        forward_kinematics(&run.chain, &mut data, &q);
+
+        let mut world: HashMap<String, Isometry3<f64>> = HashMap::new();
+        world.insert("world".into(), Isometry3::identity());
+        for t in tf[k].1.msgs("transforms") {
+            let (tr, r) = (t.msg("translation"), t.msg("rotation"));
+            let local = Isometry3::from_parts(
+                Vector3::new(tr.f64("x"), tr.f64("y"), tr.f64("z")).into(),
+                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    r.f64("w"),
+                    r.f64("x"),
+                    r.f64("y"),
+                    r.f64("z"),
+                )),
+            );
+            let parent = world[&t.string("parent_frame_id")];
+            world.insert(t.string("child_frame_id"), parent * local);
+        }
+        for f in run.chain.frames() {
+            let want = data.frame_pose(run.chain.frame(&f.name).unwrap());
+            let got = world[&f.name];
+            assert!(
+                (got.to_homogeneous() - want.to_homogeneous()).abs().max() < 1e-12,
+                "tick {k}, {}",
+                f.name
+            );
+        }
+        for (o, want) in obstacles().iter().zip(&run.obstacle_poses[k]) {
+            let got = world[&format!("obstacle/{}", o.name)];
+            assert!((got.to_homogeneous() - want.to_homogeneous()).abs().max() < 1e-12);
+        }
+    }
+    // The crate moves: its frame follows its motion, 0.1 m/s along y.
+    let first = run.obstacle_poses[0][1].translation.vector;
+    let last = run.obstacle_poses[TICKS - 1][1].translation.vector;
+    assert!(((last - first).y - 0.1 * run.times[TICKS - 1]).abs() < 1e-12);
+}
+
+#[test]
+fn control_topics_hold_the_tick_records() {
+    let path = out_path("control");
+    let run = record_run(&path, RunEnd::Completed);
+    let all = read_all(&path);
+    let tasks = by_topic(&all, "/control/tasks");
+    let dist = by_topic(&all, "/control/distances");
+    let prio = by_topic(&all, "/control/priority");
+    let cmd = by_topic(&all, "/command");
+    let mut changes = 0;
+    for (k, rec) in run.records.iter().enumerate() {
+        let logged = tasks[k].1.msgs("tasks");
+        assert_eq!(logged.len(), rec.tasks.len());
+        for (m, t) in logged.iter().zip(&rec.tasks) {
+            assert_eq!(m.string("name"), t.name);
+            assert_eq!(m.int("in_stack") == 1, t.in_stack);
+            let rank = m.int("rank") as i64 as i32;
+            assert_eq!(rank, t.rank.map_or(-1, |r| r as i32));
+            assert_eq!(m.f64("error"), t.error);
+            assert_eq!(m.f64("residual"), t.residual);
+            assert_eq!(m.opt_f64("cost"), t.cost.is_finite().then_some(t.cost));
+        }
+        let ee_err = (rec.ee_desired - rec.ee_position).norm();
+        assert_eq!(tasks[k].1.f64("ee_error"), ee_err);
+        assert_eq!(tasks[k].1.f64("elevation"), rec.elevation);
+
+        let d = &dist[k].1;
+        assert_eq!(d.f64("critical"), 0.1);
+        assert_eq!(d.f64("dangerous"), 0.2);
+        let points = d.msgs("points");
+        assert_eq!(points.len(), rec.points.len());
+        for (m, p) in points.iter().zip(&rec.points) {
+            assert_eq!(m.string("name"), p.name);
+            assert_eq!(m.opt_f64("distance"), Some(p.distance));
+            let names = ["ball", "crate", "post"];
+            assert_eq!(m.string("nearest"), names[p.nearest.unwrap()]);
+            // Recompute the distance from the logged points (a second route).
+            let gap = (m.vec3("position") - m.vec3("closest")).norm();
+            assert!((gap - p.distance.abs()).abs() < 1e-9);
+        }
+
+        let pr = &prio[k].1;
+        let order: Vec<String> = rec.order_names().map(str::to_string).collect();
+        assert_eq!(pr.strings("order"), order);
+        assert_eq!(pr.string("order_text"), order.join(" > "));
+        assert_eq!(pr.int("order_changed") == 1, rec.order_changed);
+        changes += usize::from(rec.order_changed);
+        let f = rec.f().expect("TPM computes F");
+        let rows = pr.msgs("f");
+        assert_eq!(rows.len(), f.nrows());
+        for (i, row) in rows.iter().enumerate() {
+            let want: Vec<f64> = f.row(i).iter().copied().collect();
+            assert_eq!(row.f64s("values"), want);
+        }
+        let row_tasks = pr.strings("row_tasks");
+        assert_eq!(row_tasks.len(), f.nrows());
+
+        let c = &cmd[k].1;
+        let want: Vec<f64> = rec.qdot_cmd.iter().copied().collect();
+        assert_eq!(c.f64s("commanded"), want);
+        let applied: Vec<f64> = want.iter().map(|v| 0.99 * v).collect();
+        assert_eq!(c.f64s("applied"), applied);
+        assert_eq!(c.bools("position_limited"), rec.position_limited);
+    }
+    // The scene is built so the stack order changes at least once (a point enters a region).
+    assert!(changes >= 1, "the test run never reorders the stack");
+}
+
+#[test]
+fn static_scene_has_every_link_and_obstacle_with_both_shells() {
+    let path = out_path("scene");
+    let _run = record_run(&path, RunEnd::Completed);
+    let all = read_all(&path);
+    let robot = &by_topic(&all, "/scene/robot")[0].1;
+    let ids: Vec<String> = robot
+        .msgs("entities")
+        .iter()
+        .map(|e| e.string("id"))
+        .collect();
+    // lwr4.urdf: every link but the flange has geometry.
+    let want: Vec<String> = (0..=7).map(|i| format!("link/link_{i}")).collect();
+    assert_eq!(ids, want);
+    for e in robot.msgs("entities") {
+        assert_eq!(e.int("frame_locked"), 1);
+        assert_eq!(format!("link/{}", e.string("frame_id")), e.string("id"));
+        assert!(!e.msgs("cylinders").is_empty());
+    }
+    let obstacles = &by_topic(&all, "/scene/obstacles")[0].1;
+    let ids: Vec<String> = obstacles
+        .msgs("entities")
+        .iter()
+        .map(|e| e.string("id"))
+        .collect();
+    let mut want = Vec::new();
+    for n in ["ball", "crate", "post"] {
+        for suffix in ["", "/critical", "/dangerous"] {
+            want.push(format!("obstacle/{n}{suffix}"));
+        }
+    }
+    assert_eq!(ids, want);
+    // The ball's shells are spheres of diameter 2 (r + D) and 2 (r + d).
+    let e = obstacles.msgs("entities");
+    assert!((e[1].msgs("spheres")[0].vec3("size").x - 2.0 * (0.04 + 0.1)).abs() < 1e-12);
+    assert!((e[2].msgs("spheres")[0].vec3("size").x - 2.0 * (0.04 + 0.2)).abs() < 1e-12);
+    let path_entity = &by_topic(&all, "/scene/path")[0].1.msgs("entities")[0];
+    assert_eq!(path_entity.msgs("lines")[0].msgs("points").len(), 65);
+    let urdf = by_topic(&all, "/robot_description")[0].1.string("data");
+    assert_eq!(urdf, std::fs::read_to_string(urdf_path()).unwrap());
+}
+
+#[test]
+fn two_identical_runs_give_byte_identical_files() {
+    let (a, b) = (out_path("same-a"), out_path("same-b"));
+    record_run(&a, RunEnd::Completed);
+    record_run(&b, RunEnd::Completed);
+    let (a, b) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    assert!(a == b, "the two recordings differ");
+}
+
+#[test]
+fn metadata_holds_the_setup_and_how_the_run_ended() {
+    let path = out_path("interrupted");
+    record_run(&path, RunEnd::Interrupted);
+    let bytes = std::fs::read(&path).unwrap();
+    let mut meta: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
+    for rec in mcap::read::LinearReader::new(&bytes).unwrap() {
+        if let mcap::records::Record::Metadata(m) = rec.unwrap() {
+            meta.insert(m.name, m.metadata);
+        }
+    }
+    assert_eq!(meta["run"]["solver"], "tpm");
+    assert_eq!(meta["run"]["start_offset_ns"], OFFSET_NS.to_string());
+    assert_eq!(meta["run"]["critical_distance"], "0.1");
+    assert_eq!(meta["scene"]["text"], "# a test scene\n");
+    assert_eq!(meta["run_end"]["status"], "interrupted");
+    assert_eq!(meta["run_end"]["ticks"], TICKS.to_string());
+}
+
+#[test]
+fn a_recorder_dropped_without_finish_leaves_a_finished_readable_file() {
+    let path = out_path("dropped");
+    let urdf_text = std::fs::read_to_string(urdf_path()).unwrap();
+    let robot = kinematics::parse_urdf(&urdf_text).unwrap();
+    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
+    let setup = RecordingSetup {
+        robot: &robot,
+        urdf_text: &urdf_text,
+        chain: &chain,
+        obstacles: &[],
+        path: &[],
+        critical: 0.1,
+        dangerous: 0.2,
+        scene_text: "",
+        metadata: &[],
+        start_offset_ns: OFFSET_NS,
+    };
+    drop(Recorder::create(&path, &setup).unwrap());
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(mcap::Summary::read(&bytes).unwrap().is_some());
+    let n = mcap::MessageStream::new(&bytes).unwrap().count();
+    assert_eq!(n, 3); // robot description, robot, (empty) obstacles; no path
+}
+
+#[test]
+fn log_tick_rejects_time_going_backwards_and_wrong_lengths() {
+    let path = out_path("errors");
+    let urdf_text = std::fs::read_to_string(urdf_path()).unwrap();
+    let robot = kinematics::parse_urdf(&urdf_text).unwrap();
+    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
+    let trajectory = Trajectory::Hold {
+        at: Point3::new(0.4, 0.0, 0.6),
+    };
+    let mut controller =
+        Controller::new(chain.clone(), ControllerConfig::default(), trajectory).unwrap();
+    let set = ObstacleSet::new(&[]);
+    let rec = controller.step(0.0, &Q0, &set).unwrap().clone();
+    let setup = RecordingSetup {
+        robot: &robot,
+        urdf_text: &urdf_text,
+        chain: &chain,
+        obstacles: &[],
+        path: &[],
+        critical: 0.1,
+        dangerous: 0.2,
+        scene_text: "",
+        metadata: &[],
+        start_offset_ns: OFFSET_NS,
+    };
+    let mut recorder = Recorder::create(&path, &setup).unwrap();
+    static Q: [f64; 7] = Q0;
+    let zeros = [0.0; 7];
+    let tick = |t: f64, q: &'static [f64]| TickFrame {
+        t,
+        q,
+        qdot_measured: &zeros,
+        qdot_applied: &zeros,
+        kinematics: controller.kinematics(),
+        obstacle_poses: &[],
+        record: &rec,
+    };
+    recorder.log_tick(&tick(0.5, &Q)).unwrap();
+    assert!(matches!(
+        recorder.log_tick(&tick(0.4, &Q)),
+        Err(RecordError::Time { .. })
+    ));
+    assert!(matches!(
+        recorder.log_tick(&tick(f64::NAN, &Q)),
+        Err(RecordError::Time { .. })
+    ));
+    assert!(matches!(
+        recorder.log_tick(&tick(0.6, &Q[..6])),
+        Err(RecordError::Length {
+            what: "q",
+            expected: 7,
+            got: 6
+        })
+    ));
+    let stats = recorder.finish().unwrap();
+    assert_eq!(stats.ticks, 1);
+}
+
+/// The independent Python validator (Foxglove's official schemas, JSON Schema, CRCs, indexes,
+/// timestamps vs log time) in --strict mode. Skipped with a note when python3 or its packages
+/// are missing; CI installs them.
+#[test]
+fn the_python_validator_accepts_the_log_in_strict_mode() {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/tools/mcap-check/validate_mcap.py");
+    let probe = std::process::Command::new("python3")
+        .args([
+            "-c",
+            "import mcap, jsonschema, google.protobuf, foxglove_schemas_protobuf",
+        ])
+        .output();
+    if !script.exists() || !probe.is_ok_and(|o| o.status.success()) {
+        eprintln!(
+            "note: skipped: {} or its Python packages are missing",
+            script.display()
+        );
+        return;
+    }
+    let path = out_path("validator");
+    record_run(&path, RunEnd::Completed);
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&path)
+        .arg("--strict")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let verdict = stdout.lines().last().unwrap_or_default();
+    assert!(
+        out.status.success() && verdict.starts_with("OK"),
+        "validator: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
