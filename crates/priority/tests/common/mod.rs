@@ -169,6 +169,48 @@ pub fn pinv(a: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
     a.transpose() * &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
 }
 
+/// The damped pseudo-inverse of `Damping` by the same Gram route:
+/// `M^T V diag(1 / (s^2 + lambda^2)) V^T`, lambda from the smallest s (zero below tol).
+pub fn pinv_damped(a: &DMatrix<f64>, d: &priority::Damping, tol: f64) -> DMatrix<f64> {
+    let eig = (a * a.transpose()).symmetric_eigen();
+    let e_max = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
+    let cut = (tol * tol).max(1e-12 * e_max);
+    let s_min = eig
+        .eigenvalues
+        .iter()
+        .map(|&e| if e > cut { e.sqrt() } else { 0.0 })
+        .fold(f64::INFINITY, f64::min);
+    let l2 = d.lambda_squared(s_min);
+    let inv = eig
+        .eigenvalues
+        .map(|e| if e > cut { 1.0 / (e + l2) } else { 0.0 });
+    a.transpose() * &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
+}
+
+/// Damped Siciliano–Slotine, directly from §1.2.
+pub fn reference_ss_damped(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    dims: &[usize],
+    d: &priority::Damping,
+    tol: f64,
+) -> DVector<f64> {
+    let n = a.ncols();
+    let mut x = DVector::zeros(n);
+    let mut p = DMatrix::identity(n, n);
+    let mut r = 0;
+    for &k in dims {
+        let ak = a.rows(r, k).clone_owned();
+        let bk = b.rows(r, k).clone_owned();
+        let m = &ak * &p;
+        let mp = pinv_damped(&m, d, tol);
+        x += &mp * (bk - &ak * &x);
+        p -= &mp * &m;
+        r += k;
+    }
+    x
+}
+
 /// Siciliano–Slotine written directly from §1.2 with nalgebra's pseudo-inverse (undamped).
 pub fn reference_ss(a: &DMatrix<f64>, b: &DVector<f64>, dims: &[usize], tol: f64) -> DVector<f64> {
     let n = a.ncols();

@@ -1,0 +1,117 @@
+//! `Solver::solve` allocates nothing after the first call, for every solver kind and through
+//! every branch (SVD pivots, Cholesky fast path, dependent tasks, m > n), nor do the stack
+//! edits. Its own test binary, so the counting allocator sees only this test.
+
+use nalgebra::DMatrix;
+use priority::{Damping, Solver, SolverKind, Stack};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Fills a stack in place the way the controller does: clear, then push_rows per task.
+fn fill(stack: &mut Stack, dims: &[usize], phase: f64, dependent: bool) {
+    stack.clear();
+    for (k, &d) in dims.iter().enumerate() {
+        let (mut a, mut b) = stack.push_rows(d).unwrap();
+        for i in 0..d {
+            for j in 0..a.ncols() {
+                a[(i, j)] = ((k * 31 + i * 7 + j) as f64 * 0.37 + phase).sin();
+            }
+            b[i] = (k as f64 + i as f64 * 0.5 + phase).cos();
+        }
+        if dependent && k == 1 {
+            // Task 1 row 0 := task 0 row 0: exactly dependent.
+            for j in 0..a.ncols() {
+                a[(0, j)] = ((j) as f64 * 0.37 + phase).sin();
+            }
+        }
+    }
+}
+
+#[test]
+fn solve_and_stack_edits_allocate_nothing_after_the_first_call() {
+    let cases: [(usize, &[usize]); 4] = [
+        (7, &[3, 1, 1, 1]),
+        (7, &[3, 1, 1, 1, 1]),
+        (7, &[6, 1, 1, 1]),
+        (30, &[3, 3, 3, 3, 3]),
+    ];
+    let row = DMatrix::from_fn(1, 7, |_, j| j as f64);
+    for (n, dims) in cases {
+        let mut stack = Stack::new(n, 16, 6);
+        let mut solver = Solver::new(n, 16, 6);
+        let dampings = [
+            Damping::none(),
+            Damping::default(),
+            Damping {
+                sigma_threshold: 5.0,
+                lambda_max: 3.0,
+            },
+        ];
+        fill(&mut stack, dims, 0.0, false);
+        for kind in [
+            SolverKind::Tpm,
+            SolverKind::SicilianoSlotine,
+            SolverKind::Pinv,
+        ] {
+            for d in &dampings {
+                solver.solve(kind, &stack, d).unwrap();
+            }
+        }
+        // The counter works: one box, one allocation.
+        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        drop(std::hint::black_box(Box::new(1.0)));
+        assert_eq!(ALLOCATIONS.load(Ordering::SeqCst) - before, 1);
+        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let mut checksum = 0.0;
+        for tick in 0..50 {
+            fill(&mut stack, dims, tick as f64 * 0.1, tick % 2 == 1);
+            for kind in [
+                SolverKind::Tpm,
+                SolverKind::SicilianoSlotine,
+                SolverKind::Pinv,
+            ] {
+                for d in &dampings {
+                    let sol = solver.solve(kind, &stack, d).unwrap();
+                    checksum += sol.x()[0] + sol.residuals()[0];
+                    if let Some(f) = sol.f() {
+                        checksum += f[(0, 0)];
+                    }
+                }
+            }
+            if n == 7 {
+                stack.permute(&[1, 0, 3, 2, 4][..dims.len()]).unwrap();
+                stack.remove(1).unwrap();
+                stack.insert(1, row.as_view(), &[0.5]).unwrap();
+            }
+        }
+        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        assert!(checksum.is_finite());
+        assert_eq!(
+            after - before,
+            0,
+            "n = {n}, dims {dims:?}: {} allocations",
+            after - before
+        );
+    }
+}
