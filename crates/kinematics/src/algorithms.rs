@@ -12,6 +12,8 @@ use nalgebra::{
 /// World pose of every frame of `chain` at configuration `q`, and the world axis a_j and
 /// origin o_j of every moving joint (kept in `data` for the Jacobians):
 /// oMb_(j+1) = oMb_j · originMj · M_j(q_j), with M_j = Rot(axis, q_j) or Trans(q_j axis).
+/// Rotations are unit quaternions; originMj's rotation times Rot(axis, q_j) is formed before
+/// it meets the chain, so each joint puts one quaternion product on the dependency path.
 ///
 /// Panics if `q.len() != chain.dof()`.
 pub fn forward_kinematics(chain: &Chain, data: &mut KinematicsData, q: &[f64]) {
@@ -21,59 +23,60 @@ pub fn forward_kinematics(chain: &Chain, data: &mut KinematicsData, q: &[f64]) {
         "q has the wrong length for this chain"
     );
     let frames = &chain.frames;
-    let mut body = Isometry3::identity();
+    let mut rot = UnitQuaternion::identity();
+    let mut pos = Vector3::zeros();
     let mut f = 0;
     while f < frames.len() && frames[f].moved_by == 0 {
-        data.frames_world[f] = place(chain, f, &body);
+        data.frames_world[f] = place(chain, f, &rot, &pos);
         f += 1;
     }
     for (j, (joint, motion)) in chain.joints.iter().zip(&chain.motions).enumerate() {
-        let joint_world = body * joint.origin_local;
-        let r = joint_world.rotation.quaternion();
-        data.origins_world[j] = joint_world.translation.vector;
-        body = match *motion {
+        let origin = &joint.origin_local;
+        let origin_rot = origin.rotation.quaternion();
+        let joint_pos = pos + rot * origin.translation.vector;
+        data.origins_world[j] = joint_pos;
+        match *motion {
             Motion::RevoluteZ => {
                 let (s, c) = (0.5 * q[j]).sin_cos();
+                let (w, x, y, z) = (origin_rot.w, origin_rot.i, origin_rot.j, origin_rot.k);
+                // origin · (c, 0, 0, s)
+                let m = Quaternion::new(w * c - z * s, x * c + y * s, y * c - x * s, z * c + w * s);
+                rot = UnitQuaternion::new_unchecked(rot.quaternion() * m);
+                pos = joint_pos;
+                let r = rot.quaternion();
                 let (w, x, y, z) = (r.w, r.i, r.j, r.k);
                 data.axes_world[j] = Vector3::new(
                     2.0 * (x * z + w * y),
                     2.0 * (y * z - w * x),
                     1.0 - 2.0 * (x * x + y * y),
                 );
-                // r · (c, 0, 0, s)
-                let rot =
-                    Quaternion::new(w * c - z * s, x * c + y * s, y * c - x * s, z * c + w * s);
-                Isometry3::from_parts(joint_world.translation, UnitQuaternion::new_unchecked(rot))
             }
             Motion::Revolute(axis) => {
                 let (s, c) = (0.5 * q[j]).sin_cos();
-                data.axes_world[j] = joint_world.rotation * axis;
-                let turn = Quaternion::from_parts(c, axis * s);
-                Isometry3::from_parts(
-                    joint_world.translation,
-                    UnitQuaternion::new_unchecked(r * turn),
-                )
+                let m = origin_rot * Quaternion::from_parts(c, axis * s);
+                rot = UnitQuaternion::new_unchecked(rot.quaternion() * m);
+                pos = joint_pos;
+                data.axes_world[j] = rot * axis;
             }
             Motion::Prismatic(axis) => {
-                let axis_world = joint_world.rotation * axis;
+                rot *= origin.rotation;
+                let axis_world = rot * axis;
                 data.axes_world[j] = axis_world;
-                Isometry3::from_parts(
-                    Translation3::from(joint_world.translation.vector + axis_world * q[j]),
-                    joint_world.rotation,
-                )
+                pos = joint_pos + axis_world * q[j];
             }
-        };
+        }
         while f < frames.len() && frames[f].moved_by == j + 1 {
-            data.frames_world[f] = place(chain, f, &body);
+            data.frames_world[f] = place(chain, f, &rot, &pos);
             f += 1;
         }
     }
 }
 
 #[inline]
-fn place(chain: &Chain, f: usize, body: &Isometry3<f64>) -> Isometry3<f64> {
+fn place(chain: &Chain, f: usize, rot: &UnitQuaternion<f64>, pos: &Vector3<f64>) -> Isometry3<f64> {
+    let body = Isometry3::from_parts(Translation3::from(*pos), *rot);
     if chain.frame_is_body[f] {
-        *body
+        body
     } else {
         body * chain.frames[f].offset_local
     }
