@@ -94,3 +94,28 @@ fn configuration_of_wrong_length_is_reported() {
         }
     ));
 }
+
+#[test]
+fn truncated_and_corrupted_urdf_text_gives_errors_never_panics() {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/lwr4.urdf"),
+    )
+    .unwrap();
+    let mut ok = 0;
+    for cut in (0..text.trim_end().len())
+        .step_by(13)
+        .filter(|&i| text.is_char_boundary(i))
+    {
+        ok += Chain::from_urdf_str(&text[..cut], "link_0", "flange").is_ok() as usize;
+    }
+    assert_eq!(ok, 0, "a truncated file is never a whole robot");
+    for (i, byte) in text.bytes().enumerate().step_by(11) {
+        if !byte.is_ascii_alphanumeric() {
+            continue;
+        }
+        for replacement in ["\"", "<", "-", "x", "1e999"] {
+            let corrupted = format!("{}{replacement}{}", &text[..i], &text[i + 1..]);
+            let _ = Chain::from_urdf_str(&corrupted, "link_0", "flange");
+        }
+    }
+}
