@@ -1,8 +1,261 @@
+//! `tpm solve STACK.json [--solver tpm|ss|pinv] [--damping LAMBDA_MAX[,THRESHOLD]] [--json]`:
+//! solves a prioritized stack of linear tasks and prints x, each task's residual
+//! `||A_k x - b_k||`, the task priority matrix F and each task's dependency state.
+//!
+//! F exists only for the TPM (eq. 2); for `ss` and `pinv` it is printed as `null` (JSON) or
+//! omitted (text) rather than computed by another algorithm than the one that produced x:
+//! with damping, x of Siciliano–Slotine is not `A^# F b` for the TPM's F.
+
 use super::CliError;
+use priority::{Damping, PriorityError, Solver, SolverKind, Stack, TaskState};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// The stack: {"n": N, "tasks": [{"name": "...", "A": [[...], ...], "b": [...]}, ...]},
+    /// tasks from the highest priority.
+    stack: PathBuf,
+    /// Which solution to compute.
+    #[arg(long, value_enum, default_value = "tpm")]
+    solver: SolverArg,
+    /// Damped pseudo-inverses: LAMBDA_MAX, or LAMBDA_MAX,THRESHOLD (the smallest singular value
+    /// below which damping starts; default sqrt(2) LAMBDA_MAX). `0` solves exactly.
+    /// [default: lambda_max 0.0354, threshold 0.05]
+    #[arg(
+        long,
+        value_name = "LAMBDA_MAX[,THRESHOLD]",
+        allow_hyphen_values = true
+    )]
+    damping: Option<String>,
+    /// Print one JSON object {"x", "residuals", "F", "states"} instead of text.
+    #[arg(long)]
+    json: bool,
+}
 
-pub fn main(_args: Args) -> Result<(), CliError> {
-    Err(CliError::runtime("not built yet"))
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SolverArg {
+    /// Task Priority Matrix (§1.3).
+    Tpm,
+    /// Siciliano–Slotine (§1.2).
+    Ss,
+    /// Unprioritized A^# b.
+    Pinv,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StackFile {
+    n: usize,
+    tasks: Vec<TaskFile>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TaskFile {
+    #[serde(default)]
+    name: Option<String>,
+    #[serde(rename = "A")]
+    a: Vec<Vec<f64>>,
+    b: Vec<f64>,
+}
+
+#[derive(Serialize)]
+struct Output<'a> {
+    x: &'a [f64],
+    residuals: &'a [f64],
+    #[serde(rename = "F")]
+    f: Option<Vec<Vec<f64>>>,
+    states: Vec<&'static str>,
+}
+
+fn state_name(s: TaskState) -> &'static str {
+    match s {
+        TaskState::Independent => "independent",
+        TaskState::Partial => "partial",
+        TaskState::Dependent => "dependent",
+    }
+}
+
+/// `LAMBDA_MAX[,THRESHOLD]`; `0` is no damping.
+fn parse_damping(text: &str) -> Result<Damping, CliError> {
+    let bad = || {
+        CliError::input(format!(
+            "--damping {text:?}: expected LAMBDA_MAX or LAMBDA_MAX,THRESHOLD, finite and >= 0"
+        ))
+    };
+    let number = |s: &str| -> Result<f64, CliError> {
+        let v: f64 = s.trim().parse().map_err(|_| bad())?;
+        if v.is_finite() && v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(bad())
+        }
+    };
+    let mut parts = text.split(',');
+    let lambda_max = number(parts.next().unwrap_or(""))?;
+    let threshold = parts.next().map(number).transpose()?;
+    if parts.next().is_some() {
+        return Err(bad());
+    }
+    Ok(match threshold {
+        _ if lambda_max == 0.0 => Damping::none(),
+        Some(sigma_threshold) => Damping {
+            sigma_threshold,
+            lambda_max,
+        },
+        None => Damping::with_lambda_max(lambda_max),
+    })
+}
+
+fn task_label(tasks: &[TaskFile], k: usize) -> String {
+    match tasks.get(k).and_then(|t| t.name.as_deref()) {
+        Some(name) => format!("task {k} ({name:?})"),
+        None => format!("task {k}"),
+    }
+}
+
+/// Reads and checks the file; every error names the file, and the task and row where one is
+/// at fault.
+fn load(path: &Path) -> Result<(Stack, Vec<TaskFile>), CliError> {
+    let file = path.display();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::input(format!("{file}: cannot read: {e}")))?;
+    let parsed: StackFile =
+        serde_json::from_str(&text).map_err(|e| CliError::input(format!("{file}: {e}")))?;
+    let n = parsed.n;
+    if n == 0 {
+        return Err(CliError::input(format!(
+            "{file}: n = 0: a stack needs at least one joint"
+        )));
+    }
+    if parsed.tasks.is_empty() {
+        return Err(CliError::input(format!("{file}: \"tasks\" is empty")));
+    }
+    let tasks = parsed.tasks;
+    let m: usize = tasks.iter().map(|t| t.a.len()).sum();
+    let mut stack = Stack::new(n, m, tasks.len());
+    for (k, task) in tasks.iter().enumerate() {
+        let at =
+            |what: String| CliError::input(format!("{file}: {}: {what}", task_label(&tasks, k)));
+        if task.a.is_empty() {
+            return Err(at("\"A\" has no rows".into()));
+        }
+        if task.b.len() != task.a.len() {
+            return Err(at(format!(
+                "\"A\" has {} rows but \"b\" has {} entries",
+                task.a.len(),
+                task.b.len()
+            )));
+        }
+        for (row, values) in task.a.iter().enumerate() {
+            if values.len() != n {
+                return Err(at(format!(
+                    "row {row} of \"A\" has {} entries, expected n = {n}",
+                    values.len()
+                )));
+            }
+        }
+        let (mut a, mut b) = stack
+            .push_rows(task.a.len())
+            .map_err(|e| at(e.to_string()))?;
+        for (row, values) in task.a.iter().enumerate() {
+            for (col, &v) in values.iter().enumerate() {
+                a[(row, col)] = v;
+            }
+        }
+        b.copy_from_slice(&task.b);
+    }
+    Ok((stack, tasks))
+}
+
+pub fn main(args: Args) -> Result<(), CliError> {
+    let damping = match &args.damping {
+        Some(text) => parse_damping(text)?,
+        None => Damping::default(),
+    };
+    let (stack, tasks) = load(&args.stack)?;
+    let kind = match args.solver {
+        SolverArg::Tpm => SolverKind::Tpm,
+        SolverArg::Ss => SolverKind::SicilianoSlotine,
+        SolverArg::Pinv => SolverKind::Pinv,
+    };
+    let mut solver = Solver::new(stack.n(), stack.rows(), stack.len());
+    let sol = solver.solve(kind, &stack, &damping).map_err(|e| {
+        let file = args.stack.display();
+        match e {
+            PriorityError::NonFinite { task, row, .. }
+            | PriorityError::NonFiniteTarget { task, row }
+            | PriorityError::TooLarge { task, row } => CliError::input(format!(
+                "{file}: {}, row {row}: {e}",
+                task_label(&tasks, task)
+            )),
+            e => CliError::input(format!("{file}: {e}")),
+        }
+    })?;
+    let f: Option<Vec<Vec<f64>>> = sol
+        .f()
+        .map(|f| f.row_iter().map(|r| r.iter().copied().collect()).collect());
+    let states: Vec<&'static str> = sol.states().iter().map(|&s| state_name(s)).collect();
+
+    let mut out = String::new();
+    if args.json {
+        let x: Vec<f64> = sol.x().iter().copied().collect();
+        let output = Output {
+            x: &x,
+            residuals: sol.residuals(),
+            f,
+            states,
+        };
+        out = serde_json::to_string(&output)
+            .map_err(|e| CliError::runtime(format!("cannot write JSON: {e}")))?;
+        out.push('\n');
+    } else {
+        let d = if damping == Damping::none() {
+            "none".to_string()
+        } else {
+            format!(
+                "lambda_max {}, threshold {}",
+                damping.lambda_max, damping.sigma_threshold
+            )
+        };
+        let _ = writeln!(out, "solver: {}, damping: {d}", solver_name(kind));
+        let x: Vec<String> = sol.x().iter().map(|v| format!("{v:.6}")).collect();
+        let _ = writeln!(out, "x = [{}]", x.join(", "));
+        let _ = writeln!(
+            out,
+            "{:>4}  {:<20} {:>4}  {:<12} {:>12}",
+            "task", "name", "rows", "state", "residual"
+        );
+        for k in 0..stack.len() {
+            let name = tasks[k].name.as_deref().unwrap_or("-");
+            let _ = writeln!(
+                out,
+                "{k:>4}  {name:<20} {:>4}  {:<12} {:>12.3e}",
+                stack.task_rows(k).len(),
+                states[k],
+                sol.residuals()[k]
+            );
+        }
+        if let Some(f) = &f {
+            let _ = writeln!(out, "F ({0} x {0}, rows in stack order):", f.len());
+            for row in f {
+                let cells: Vec<String> = row.iter().map(|v| format!("{v:>9.4}")).collect();
+                let _ = writeln!(out, "  {}", cells.join(" "));
+            }
+        }
+    }
+    std::io::stdout()
+        .write_all(out.as_bytes())
+        .map_err(|e| CliError::runtime(format!("cannot write output: {e}")))
+}
+
+fn solver_name(kind: SolverKind) -> &'static str {
+    match kind {
+        SolverKind::Tpm => "tpm",
+        SolverKind::SicilianoSlotine => "ss",
+        SolverKind::Pinv => "pinv",
+    }
 }

@@ -58,7 +58,10 @@ impl Default for Damping {
     /// condition for `g <= 1 / threshold` on `[0, threshold]`, so the gain is continuous, never
     /// above its undamped value at the threshold, and no more damped than that bound needs.
     fn default() -> Self {
-        Self::with_lambda_max(0.05 * std::f64::consts::FRAC_1_SQRT_2)
+        Self {
+            sigma_threshold: 0.05,
+            lambda_max: 0.05 * std::f64::consts::FRAC_1_SQRT_2,
+        }
     }
 }
 
