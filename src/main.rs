@@ -7,7 +7,11 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "tpm", version, about = "Task Priority Matrix control of a redundant arm")]
+#[command(
+    name = "tpm",
+    version,
+    about = "Task Priority Matrix control of a redundant arm"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -19,6 +23,8 @@ enum Command {
     Kinematics(cli::kinematics::Args),
     /// Solve a prioritized stack of linear tasks read from a JSON file.
     Solve(cli::solve::Args),
+    /// Simulate one scene: the controller drives the arm among the obstacles; log to MCAP.
+    Run(cli::run::Args),
 }
 
 fn main() -> ExitCode {
@@ -33,6 +39,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Kinematics(args) => cli::kinematics::main(args),
         Command::Solve(args) => cli::solve::main(args),
+        Command::Run(args) => cli::run::main(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

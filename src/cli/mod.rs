@@ -1,6 +1,7 @@
 //! One module per subcommand; each exposes `Args` (clap) and `main(Args) -> Result<(), CliError>`.
 
 pub mod kinematics;
+pub mod run;
 pub mod solve;
 
 /// What a subcommand failed with: the message printed after `error: ` and the exit code.
@@ -13,11 +14,17 @@ pub struct CliError {
 impl CliError {
     /// Bad input (a file, an argument): exit code 2.
     pub fn input(message: impl Into<String>) -> Self {
-        Self { message: message.into(), code: 2 }
+        Self {
+            message: message.into(),
+            code: 2,
+        }
     }
 
     /// A failure that is not the user's input (I/O while writing, say): exit code 1.
     pub fn runtime(message: impl Into<String>) -> Self {
-        Self { message: message.into(), code: 1 }
+        Self {
+            message: message.into(),
+            code: 1,
+        }
     }
 }

@@ -19,4 +19,27 @@ pub enum SimError {
     InvalidObstacle { name: String, reason: String },
     #[error("physics settings: {reason}")]
     InvalidPhysicsConfig { reason: String },
+    #[error(transparent)]
+    Scene(#[from] crate::scene::SceneError),
+    #[error("{path}: {source}")]
+    Robot {
+        path: std::path::PathBuf,
+        source: kinematics::UrdfError,
+    },
+    #[error("{path}: {source}")]
+    Chain {
+        path: std::path::PathBuf,
+        source: kinematics::KinematicsError,
+    },
+    #[error("controller: {0}")]
+    Control(#[from] control::ControlError),
+    #[error(transparent)]
+    Record(#[from] crate::record::RecordError),
+    #[error("{path}: {source}")]
+    Io {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error("at t = {t:.4} s the joint state is not finite: the simulation diverged")]
+    Diverged { t: f64 },
 }

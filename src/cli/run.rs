@@ -1,0 +1,142 @@
+//! `tpm run SCENE.toml`: simulate one scene, log it to MCAP, print the summary.
+
+use super::CliError;
+use control::Policy;
+use priority::SolverKind;
+use sim::{PhysicsMode, Prepared, RunOptions, Scene, SimError};
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum PolicyArg {
+    Always,
+    OnDanger,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum SolverArg {
+    Tpm,
+    Ss,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum PhysicsArg {
+    Rapier,
+    None,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scene file (TOML).
+    scene: PathBuf,
+    /// Insertion policy of the control-point tasks [default: the scene's].
+    #[arg(long, value_enum)]
+    policy: Option<PolicyArg>,
+    /// Priority solver [default: the scene's].
+    #[arg(long, value_enum)]
+    solver: Option<SolverArg>,
+    /// The Rapier arm, or exact integration of the command [default: the scene's].
+    #[arg(long, value_enum)]
+    physics: Option<PhysicsArg>,
+    /// MCAP log to write [default: the scene's `output`].
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Simulated time, s [default: the scene's].
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    /// Also write the summary as JSON.
+    #[arg(long, value_name = "FILE")]
+    summary_json: Option<PathBuf>,
+    /// Do not write the MCAP log.
+    #[arg(long)]
+    no_log: bool,
+}
+
+impl Args {
+    /// The scene's overrides.
+    pub fn options(&self) -> RunOptions {
+        RunOptions {
+            policy: self.policy.map(|p| match p {
+                PolicyArg::Always => Policy::Always,
+                PolicyArg::OnDanger => Policy::OnDanger,
+            }),
+            solver: self.solver.map(|s| match s {
+                SolverArg::Tpm => SolverKind::Tpm,
+                SolverArg::Ss => SolverKind::SicilianoSlotine,
+            }),
+            physics: self.physics.map(|p| match p {
+                PhysicsArg::Rapier => PhysicsMode::Rapier,
+                PhysicsArg::None => PhysicsMode::None,
+            }),
+            output: self.out.clone(),
+            duration: self.duration,
+            record: !self.no_log,
+        }
+    }
+}
+
+/// Errors found before the first tick are the user's input (exit 2); later ones are not.
+fn prepare_error(e: SimError) -> CliError {
+    CliError::input(e.to_string())
+}
+
+pub fn main(args: Args) -> Result<(), CliError> {
+    if let Some(d) = args.duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        return Err(CliError::input(format!(
+            "--duration must be a positive number of seconds, got {d}"
+        )));
+    }
+    let scene = Scene::load(&args.scene).map_err(|e| CliError::input(e.to_string()))?;
+    let mut prepared = Prepared::new(scene, &args.options()).map_err(prepare_error)?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // A second Ctrl-C while the log is being closed falls through to the default action.
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed));
+    }
+    let terminal = std::io::stderr().is_terminal();
+    let mut last_shown = -1i64;
+    let mut progress = |t: f64, total: f64| {
+        if !terminal {
+            return;
+        }
+        let percent = ((t / total) * 100.0).round() as i64;
+        if percent != last_shown {
+            last_shown = percent;
+            let filled = (percent.clamp(0, 100) / 4) as usize;
+            eprint!(
+                "\r[{}{}] {percent:3}%  t = {t:.2} / {total:.2} s",
+                "#".repeat(filled),
+                " ".repeat(25 - filled)
+            );
+            let _ = std::io::stderr().flush();
+        }
+    };
+    let result = sim::run(&mut prepared, &stop, &mut progress);
+    if terminal {
+        eprintln!();
+    }
+    let summary = result.map_err(|e| CliError::runtime(e.to_string()))?;
+    print!("{}", summary.table());
+    if prepared.record {
+        println!("log                    {}", prepared.output.display());
+    }
+    if let Some(path) = &args.summary_json {
+        let json =
+            serde_json::to_string_pretty(&summary).map_err(|e| CliError::runtime(e.to_string()))?;
+        std::fs::write(path, json + "\n")
+            .map_err(|e| CliError::runtime(format!("{}: {e}", path.display())))?;
+    }
+    if summary.interrupted {
+        return Err(CliError {
+            message: "interrupted: the run stopped early; the log is closed".into(),
+            code: 130,
+        });
+    }
+    Ok(())
+}
