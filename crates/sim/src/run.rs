@@ -280,11 +280,13 @@ enum Plant {
 }
 
 /// Runs a prepared scene to its end or until `stop` is set. `progress(t, duration)` is called
-/// about a hundred times. The log, when asked for, is closed cleanly on every exit path.
+/// about a hundred times, `on_tick` once per controller tick (after the recorder). The log,
+/// when asked for, is closed cleanly on every exit path.
 pub fn run(
     prepared: &mut Prepared,
     stop: &AtomicBool,
     progress: &mut dyn FnMut(f64, f64),
+    on_tick: &mut dyn FnMut(&TickFrame),
 ) -> Result<Summary, SimError> {
     let scene = &prepared.scene;
     let n = prepared.controller.chain().dof();
@@ -404,20 +406,22 @@ pub fn run(
                 let record = prepared.controller.record();
                 cmd.copy_from_slice(record.qdot_cmd.as_slice());
                 summary.add(record, elapsed);
-                if let Some(rec) = recorder.as_mut() {
-                    for (i, pose) in obstacle_poses.iter_mut().enumerate() {
-                        *pose = obstacles.pose(i);
-                    }
-                    rec.log_tick(&TickFrame {
-                        t,
-                        q: &q,
-                        qdot_measured: &qdot,
-                        qdot_applied: &cmd,
-                        kinematics: prepared.controller.kinematics(),
-                        obstacle_poses: &obstacle_poses,
-                        record,
-                    })?;
+                for (i, pose) in obstacle_poses.iter_mut().enumerate() {
+                    *pose = obstacles.pose(i);
                 }
+                let frame = TickFrame {
+                    t,
+                    q: &q,
+                    qdot_measured: &qdot,
+                    qdot_applied: &cmd,
+                    kinematics: prepared.controller.kinematics(),
+                    obstacle_poses: &obstacle_poses,
+                    record,
+                };
+                if let Some(rec) = recorder.as_mut() {
+                    rec.log_tick(&frame)?;
+                }
+                on_tick(&frame);
                 if matches!(plant, Plant::Ideal { .. })
                     && record
                         .points
