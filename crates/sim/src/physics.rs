@@ -1,0 +1,922 @@
+//! The Rapier world: the arm as a reduced-coordinate multibody built from the URDF, the
+//! obstacles as fixed or kinematic rigid bodies, one joint motor per joint, and arm–obstacle
+//! contacts counted from Rapier's narrow phase.
+//!
+//! Model. The chain's base link is fixed at the world origin. Each moving joint of the chain
+//! makes one multibody link; links hanging below a body through fixed joints (a flange, a tool)
+//! are folded into it: their collision shapes move with it and their mass and inertia are added
+//! to it (parallel-axis theorem). Colliders carry no density: masses come only from the URDF
+//! `<inertial>` (centre of mass at the inertial origin, tensor in the inertial frame).
+//! Arm colliders interact with obstacle colliders only (collision groups): no self-contacts,
+//! no contacts between adjacent links.
+//!
+//! Units and frames: SI, world z up; Rapier's own math types (glam) stay inside this file.
+
+use crate::error::SimError;
+use crate::obstacles::{ObstacleSpec, iso_to_pose, point_to_vec, pose_to_iso, y_to_z};
+use kinematics::Chain;
+use kinematics::urdf::{JointKind, Limit, Robot, Shape};
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use parry3d_f64::math::{Matrix, Pose, Vector};
+use parry3d_f64::query::intersection_test;
+use parry3d_f64::shape::SharedShape;
+use rapier3d_f64::dynamics::{
+    GenericJoint, JointAxesMask, JointAxis, MassProperties, MotorModel, MultibodyIndex,
+    RigidBodyBuilder, RigidBodyHandle,
+};
+use rapier3d_f64::geometry::{
+    ActiveCollisionTypes, ColliderBuilder, ColliderHandle, Group, InteractionGroups,
+    InteractionTestMode,
+};
+use rapier3d_f64::pipeline::PhysicsWorld as RapierWorld;
+
+/// How each joint motor follows the commanded joint rate `qdot_cmd`. Both are force-based
+/// Rapier motors (gains in N m per rad, N m s per rad), saturated at the URDF effort limit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum MotorMode {
+    /// Velocity servo: tau = damping (qdot_cmd - qdot). A gravity load needs a rate error
+    /// tau_g / damping, which integrates into a position drift.
+    Velocity { damping: f64 },
+    /// Position-plus-velocity servo on the integrated command q_ref = q0 + sum qdot_cmd dt:
+    /// tau = stiffness (q_ref - q) + damping (qdot_cmd - qdot). No drift: the position error
+    /// stays bounded by tau_g / stiffness.
+    PositionVelocity { stiffness: f64, damping: f64 },
+}
+
+/// Physics parameters. `Default` is the setting the tests and the README figures use.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PhysicsConfig {
+    /// Physics step (s).
+    pub dt: f64,
+    /// Gravity, world frame (m/s^2).
+    pub gravity: [f64; 3],
+    pub motor: MotorMode,
+    /// Viscous joint damping (N m s/rad) on every joint (Rapier's default is 0.1).
+    pub joint_damping: f64,
+    /// Rapier solver iterations per step.
+    pub solver_iterations: usize,
+    /// A contact point whose signed distance is at most this (m) counts as touching.
+    pub contact_tolerance: f64,
+}
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        PhysicsConfig {
+            dt: 0.001,
+            gravity: [0.0, 0.0, -9.81],
+            motor: MotorMode::PositionVelocity {
+                stiffness: 1e6,
+                damping: 1e4,
+            },
+            joint_damping: 0.0,
+            solver_iterations: 4,
+            contact_tolerance: 0.0,
+        }
+    }
+}
+
+impl PhysicsConfig {
+    fn validate(&self) -> Result<(), SimError> {
+        let bad = |reason: String| Err(SimError::InvalidPhysicsConfig { reason });
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return bad(format!("dt must be positive and finite, got {}", self.dt));
+        }
+        if self.gravity.iter().any(|g| !g.is_finite()) {
+            return bad(format!("gravity must be finite, got {:?}", self.gravity));
+        }
+        let gains: &[f64] = match &self.motor {
+            MotorMode::Velocity { damping } => &[*damping],
+            MotorMode::PositionVelocity { stiffness, damping } => &[*stiffness, *damping],
+        };
+        if gains.iter().any(|g| !(g.is_finite() && *g >= 0.0)) || gains.iter().all(|g| *g == 0.0) {
+            return bad(format!(
+                "motor gains must be finite, >= 0, not all 0: {:?}",
+                self.motor
+            ));
+        }
+        if !(self.joint_damping.is_finite() && self.joint_damping >= 0.0) {
+            return bad(format!(
+                "joint_damping must be >= 0, got {}",
+                self.joint_damping
+            ));
+        }
+        if self.solver_iterations == 0 {
+            return bad("solver_iterations must be at least 1".into());
+        }
+        if !self.contact_tolerance.is_finite() {
+            return bad("contact_tolerance must be finite".into());
+        }
+        Ok(())
+    }
+}
+
+/// Arm–obstacle contacts since the start of the run.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ContactStats {
+    /// Contact starts: a (link, obstacle) pair going from apart to touching.
+    pub events: usize,
+    /// Steps at the end of which some link touched some obstacle.
+    pub ticks_in_contact: usize,
+    /// Some link touches some obstacle after the last step.
+    pub touching_now: bool,
+    /// Deepest penetration seen (m, >= 0).
+    pub max_penetration: f64,
+    /// The first contact: (time, link name, obstacle name).
+    pub first: Option<(f64, String, String)>,
+}
+
+// ---------------------------------------------------------------------------------------------
+// The arm model: URDF links grouped into bodies, one per moving chain joint.
+
+#[derive(Clone, Debug)]
+struct JointModel {
+    name: String,
+    kind: JointKind,
+    parent_body: usize,
+    /// Joint frame in the parent body frame.
+    origin: Isometry3<f64>,
+    axis: Unit<Vector3<f64>>,
+    limit: Option<Limit>,
+}
+
+impl JointModel {
+    /// Child body frame in the parent body frame at joint position `q`.
+    fn transform(&self, q: f64) -> Isometry3<f64> {
+        match self.kind {
+            JointKind::Revolute | JointKind::Continuous => {
+                self.origin * UnitQuaternion::from_axis_angle(&self.axis, q)
+            }
+            JointKind::Prismatic => self.origin * Translation3::from(self.axis.into_inner() * q),
+            JointKind::Fixed => self.origin,
+        }
+    }
+
+    /// Position limits (infinite for continuous joints or without `<limit>`).
+    fn bounds(&self) -> (f64, f64) {
+        match (self.kind, self.limit) {
+            (JointKind::Continuous, _) | (_, None) => (f64::NEG_INFINITY, f64::INFINITY),
+            (_, Some(l)) => (l.lower, l.upper),
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+struct CollisionModel {
+    /// Index into `ArmModel::links`.
+    link: usize,
+    /// Shape pose in the body frame.
+    origin: Isometry3<f64>,
+    shape: Shape,
+}
+
+#[derive(Clone, Debug)]
+struct BodyModel {
+    /// None for the fixed base body.
+    joint: Option<JointModel>,
+    mass: f64,
+    /// Centre of mass, body frame.
+    com: Point3<f64>,
+    /// Inertia about the centre of mass, body axes.
+    inertia: Matrix3<f64>,
+}
+
+#[derive(Clone, Debug)]
+struct ArmModel {
+    bodies: Vec<BodyModel>,
+    /// Every URDF link simulated: name, body, pose in the body frame.
+    links: Vec<(String, usize, Isometry3<f64>)>,
+    collisions: Vec<CollisionModel>,
+    warnings: Vec<String>,
+}
+
+/// The chain's base link (its first frame) and moving joints in chain order.
+fn chain_layout(chain: &Chain) -> (String, Vec<String>) {
+    let base = chain
+        .frames()
+        .first()
+        .map_or(String::new(), |f| f.name.clone());
+    (
+        base,
+        chain.joints().iter().map(|j| j.name.clone()).collect(),
+    )
+}
+
+impl ArmModel {
+    fn new(robot: &Robot, base: &str, chain_joints: &[String]) -> Result<Self, SimError> {
+        if robot.link(base).is_none() {
+            return Err(SimError::ArmModel {
+                reason: format!("base link `{base}` is not in the URDF"),
+            });
+        }
+        let n = chain_joints.len();
+        let mut bodies: Vec<Option<BodyModel>> = vec![None; n + 1];
+        bodies[0] = Some(BodyModel {
+            joint: None,
+            mass: 0.0,
+            com: Point3::origin(),
+            inertia: Matrix3::zeros(),
+        });
+        let mut links = vec![(base.to_string(), 0usize, Isometry3::identity())];
+        let mut warnings = Vec::new();
+        // Depth-first from the base; `links` doubles as the visited list (URDF is a tree).
+        let mut stack = vec![0usize];
+        while let Some(li) = stack.pop() {
+            let (pname, pbody, ppose) = links[li].clone();
+            for j in robot.joints.iter().filter(|j| j.parent == pname) {
+                if links.iter().any(|(l, _, _)| *l == j.child) {
+                    return Err(SimError::ArmModel {
+                        reason: format!("link `{}` is reached twice", j.child),
+                    });
+                }
+                let (body, pose) = if j.kind == JointKind::Fixed {
+                    (pbody, ppose * j.origin)
+                } else if let Some(k) = chain_joints.iter().position(|c| *c == j.name) {
+                    bodies[k + 1] = Some(BodyModel {
+                        joint: Some(JointModel {
+                            name: j.name.clone(),
+                            kind: j.kind,
+                            parent_body: pbody,
+                            origin: ppose * j.origin,
+                            axis: j.axis,
+                            limit: j.limit,
+                        }),
+                        mass: 0.0,
+                        com: Point3::origin(),
+                        inertia: Matrix3::zeros(),
+                    });
+                    (k + 1, Isometry3::identity())
+                } else {
+                    warnings.push(format!(
+                        "joint `{}` is not in the chain: link `{}` and below are not simulated",
+                        j.name, j.child
+                    ));
+                    continue;
+                };
+                links.push((j.child.clone(), body, pose));
+                stack.push(links.len() - 1);
+            }
+        }
+        let mut bodies: Vec<BodyModel> = bodies
+            .into_iter()
+            .enumerate()
+            .map(|(k, b)| {
+                b.ok_or_else(|| SimError::ArmModel {
+                    reason: format!(
+                        "chain joint `{}` is not below base link `{base}`",
+                        chain_joints[k - 1]
+                    ),
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        // Joint k's parent must be body k (a serial chain, joints in chain order).
+        for (k, b) in bodies.iter().enumerate().skip(1) {
+            let parent = b.joint.as_ref().map_or(0, |j| j.parent_body);
+            if parent != k - 1 {
+                return Err(SimError::ArmModel {
+                    reason: format!("chain joint `{}` is out of order", chain_joints[k - 1]),
+                });
+            }
+        }
+
+        let mut collisions = Vec::new();
+        for (li, (name, body, pose)) in links.iter().enumerate() {
+            let link = robot
+                .link(name)
+                .expect("links were taken from the URDF joints");
+            for g in &link.collisions {
+                if let Shape::Mesh { filename, .. } = &g.shape {
+                    warnings.push(format!(
+                        "link `{name}`: mesh collision `{filename}` skipped (only box, cylinder, \
+                         sphere and capsule are simulated)"
+                    ));
+                    continue;
+                }
+                collisions.push(CollisionModel {
+                    link: li,
+                    origin: pose * g.origin,
+                    shape: g.shape.clone(),
+                });
+            }
+            if let Some(inertial) = &link.inertial {
+                let frame = pose * inertial.origin;
+                let r = frame.rotation.to_rotation_matrix().into_inner();
+                add_mass(
+                    &mut bodies[*body],
+                    inertial.mass,
+                    frame * Point3::origin(),
+                    r * inertial.inertia * r.transpose(),
+                );
+            }
+        }
+        if let Some(k) =
+            (1..bodies.len()).find(|&k| bodies[k].mass.partial_cmp(&0.0).is_none_or(|o| o.is_le()))
+        {
+            return Err(SimError::ArmModel {
+                reason: format!(
+                    "moving link `{}` has no positive mass (an <inertial> is needed)",
+                    links
+                        .iter()
+                        .find(|l| l.1 == k)
+                        .map_or("?", |l| l.0.as_str())
+                ),
+            });
+        }
+        Ok(ArmModel {
+            bodies,
+            links,
+            collisions,
+            warnings,
+        })
+    }
+
+    fn dof(&self) -> usize {
+        self.bodies.len() - 1
+    }
+
+    fn joint(&self, i: usize) -> &JointModel {
+        self.bodies[i + 1]
+            .joint
+            .as_ref()
+            .expect("moving bodies have a joint")
+    }
+
+    /// Body frames in the world at joint positions `q` (forward kinematics of the model).
+    fn body_poses(&self, q: &[f64], out: &mut [Isometry3<f64>]) {
+        out[0] = Isometry3::identity();
+        for i in 0..self.dof() {
+            let j = self.joint(i);
+            out[i + 1] = out[j.parent_body] * j.transform(q[i]);
+        }
+    }
+}
+
+/// Adds a point mass `m` at `c` with inertia `inertia` (about `c`, body axes) to `b`.
+fn add_mass(b: &mut BodyModel, m: f64, c: Point3<f64>, inertia: Matrix3<f64>) {
+    if m <= 0.0 {
+        return;
+    }
+    let total = b.mass + m;
+    let com = Point3::from((b.com.coords * b.mass + c.coords * m) / total);
+    let shift = |mass: f64, d: Vector3<f64>| {
+        (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * mass
+    };
+    b.inertia = b.inertia + shift(b.mass, b.com - com) + inertia + shift(m, c - com);
+    b.mass = total;
+    b.com = com;
+}
+
+fn na_vec(v: &Vector3<f64>) -> Vector {
+    Vector::new(v.x, v.y, v.z)
+}
+
+fn na_mat(m: &Matrix3<f64>) -> Matrix {
+    Matrix::from_cols(
+        na_vec(&m.column(0).into_owned()),
+        na_vec(&m.column(1).into_owned()),
+        na_vec(&m.column(2).into_owned()),
+    )
+}
+
+/// A URDF collision shape as parry shape plus its pose in the shape's frame.
+fn urdf_shape(shape: &Shape) -> Option<(SharedShape, Pose)> {
+    Some(match *shape {
+        Shape::Box { size } => (
+            SharedShape::cuboid(size.x / 2.0, size.y / 2.0, size.z / 2.0),
+            Pose::IDENTITY,
+        ),
+        Shape::Cylinder { radius, length } => {
+            (SharedShape::cylinder(length / 2.0, radius), y_to_z())
+        }
+        Shape::Sphere { radius } => (SharedShape::ball(radius), Pose::IDENTITY),
+        Shape::Capsule { radius, length } => {
+            (SharedShape::capsule_z(length / 2.0, radius), Pose::IDENTITY)
+        }
+        Shape::Mesh { .. } => return None,
+    })
+}
+
+fn check_q(model: &ArmModel, q: &[f64]) -> Result<(), SimError> {
+    if q.len() != model.dof() {
+        return Err(SimError::JointCount {
+            expected: model.dof(),
+            got: q.len(),
+        });
+    }
+    for (i, &qi) in q.iter().enumerate() {
+        let j = model.joint(i);
+        let (lo, hi) = j.bounds();
+        if !qi.is_finite() || qi < lo || qi > hi {
+            return Err(SimError::JointOutOfLimits {
+                joint: j.name.clone(),
+                value: qi,
+                lower: lo,
+                upper: hi,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Arm links whose collision shapes intersect an obstacle at joint positions `q0`, as
+/// (link, obstacle) pairs; a scene with any is invalid. Mesh shapes are ignored. An invalid
+/// model or `q0` gives the error instead.
+pub fn initial_intersections(
+    robot: &Robot,
+    chain: &Chain,
+    q0: &[f64],
+    obstacles: &[ObstacleSpec],
+) -> Result<Vec<(String, String)>, SimError> {
+    let (base, joints) = chain_layout(chain);
+    let model = ArmModel::new(robot, &base, &joints)?;
+    check_q(&model, q0)?;
+    let mut poses = vec![Isometry3::identity(); model.bodies.len()];
+    model.body_poses(q0, &mut poses);
+    let mut out: Vec<(String, String)> = Vec::new();
+    for o in obstacles {
+        let (oshape, olocal) = o.shape.to_parry();
+        let opose = iso_to_pose(&o.pose_at(0.0)) * olocal;
+        for c in &model.collisions {
+            let Some((shape, local)) = urdf_shape(&c.shape) else {
+                continue;
+            };
+            let (link, body, _) = &model.links[c.link];
+            let pose = iso_to_pose(&(poses[*body] * c.origin)) * local;
+            let hit = intersection_test(&pose, &*shape, &opose, &*oshape)
+                .map(|r| r.intersecting)
+                .unwrap_or(false);
+            if hit && !out.iter().any(|(l, n)| l == link && *n == o.name) {
+                out.push((link.clone(), o.name.clone()));
+            }
+        }
+    }
+    Ok(out)
+}
+
+// ---------------------------------------------------------------------------------------------
+// The world.
+
+fn read_positions(mb: &rapier3d_f64::dynamics::Multibody, joints: &[JointSlot], out: &mut [f64]) {
+    for (o, slot) in out.iter_mut().zip(joints) {
+        *o = mb.link(slot.link_id).expect("link exists").joint.coords()[slot.axis as usize];
+    }
+}
+
+const ARM_GROUP: Group = Group::GROUP_1;
+const OBSTACLE_GROUP: Group = Group::GROUP_2;
+/// Collider user data: obstacles carry this bit plus their index; arm colliders their link index.
+const OBSTACLE_TAG: u128 = 1 << 64;
+
+#[derive(Clone, Copy, Debug)]
+struct JointSlot {
+    /// Multibody link id.
+    link_id: usize,
+    axis: JointAxis,
+    lower: f64,
+    upper: f64,
+    max_force: f64,
+}
+
+/// The physics arm among the obstacles.
+pub struct PhysicsWorld {
+    world: RapierWorld,
+    cfg: PhysicsConfig,
+    model: ArmModel,
+    multibody: MultibodyIndex,
+    body_handles: Vec<RigidBodyHandle>,
+    joints: Vec<JointSlot>,
+    /// Integrated command (position target of the position-plus-velocity motor).
+    q_ref: Vec<f64>,
+    /// Joint positions before and after the last step.
+    q_prev: Vec<f64>,
+    q_now: Vec<f64>,
+    obstacles: Vec<ObstacleSpec>,
+    obstacle_bodies: Vec<RigidBodyHandle>,
+    obstacle_colliders: Vec<ColliderHandle>,
+    steps: u64,
+    /// Touching state per (link, obstacle), row-major by link.
+    touching: Vec<bool>,
+    touching_prev: Vec<bool>,
+    events: usize,
+    ticks_in_contact: usize,
+    max_penetration: f64,
+    /// (time, link index, obstacle index).
+    first: Option<(f64, usize, usize)>,
+}
+
+impl std::fmt::Debug for PhysicsWorld {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PhysicsWorld")
+            .field("time", &self.time())
+            .field("dof", &self.dof())
+            .field("obstacles", &self.obstacles.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl PhysicsWorld {
+    /// Builds the world at t = 0 with the arm at `q0` (at rest) and the obstacles at their
+    /// t = 0 poses. The obstacles are expected to have passed `ObstacleSpec::validate`.
+    pub fn new(
+        robot: &Robot,
+        chain: &Chain,
+        q0: &[f64],
+        obstacles: &[ObstacleSpec],
+        cfg: &PhysicsConfig,
+    ) -> Result<Self, SimError> {
+        cfg.validate()?;
+        let (base, joint_names) = chain_layout(chain);
+        let model = ArmModel::new(robot, &base, &joint_names)?;
+        check_q(&model, q0)?;
+        for o in obstacles {
+            o.validate().map_err(|reason| SimError::InvalidObstacle {
+                name: o.name.clone(),
+                reason,
+            })?;
+        }
+
+        let mut world = RapierWorld::new();
+        world.gravity = Vector::new(cfg.gravity[0], cfg.gravity[1], cfg.gravity[2]);
+        world.integration_parameters.dt = cfg.dt;
+        world.integration_parameters.num_solver_iterations = cfg.solver_iterations;
+        // Recycled contacts keep the distances of their last full update (measured: a stale
+        // 8.7 mm while the obstacle moved 5 cm into the link): contact counting needs fresh ones.
+        world.integration_parameters.contact_recycling = false;
+
+        let arm_groups =
+            InteractionGroups::new(ARM_GROUP, OBSTACLE_GROUP, InteractionTestMode::And);
+        let obstacle_groups =
+            InteractionGroups::new(OBSTACLE_GROUP, ARM_GROUP, InteractionTestMode::And);
+
+        let mut poses = vec![Isometry3::identity(); model.bodies.len()];
+        model.body_poses(q0, &mut poses);
+        let mut body_handles = Vec::with_capacity(model.bodies.len());
+        for (k, b) in model.bodies.iter().enumerate() {
+            let builder = if k == 0 {
+                RigidBodyBuilder::fixed()
+            } else {
+                RigidBodyBuilder::dynamic()
+                    .can_sleep(false)
+                    .additional_mass_properties(MassProperties::with_inertia_matrix(
+                        na_vec(&b.com.coords),
+                        b.mass,
+                        na_mat(&b.inertia),
+                    ))
+            };
+            body_handles.push(world.insert_body(builder.pose(iso_to_pose(&poses[k]))));
+        }
+        for (ci, c) in model.collisions.iter().enumerate() {
+            let (shape, local) = urdf_shape(&c.shape).expect("meshes were filtered out");
+            let _ = ci;
+            let collider = ColliderBuilder::new(shape)
+                .position(iso_to_pose(&c.origin) * local)
+                .density(0.0)
+                .collision_groups(arm_groups)
+                .active_collision_types(ActiveCollisionTypes::all())
+                .user_data(c.link as u128);
+            world.insert_collider(collider, Some(body_handles[model.links[c.link].1]));
+        }
+
+        for h in &body_handles {
+            let colliders = &world.colliders;
+            world.bodies[*h].recompute_mass_properties_from_colliders(colliders);
+        }
+
+        let mut joints = Vec::with_capacity(model.dof());
+        for i in 0..model.dof() {
+            let j = model.joint(i);
+            let axis_frame = Pose::from_rotation(GenericJoint::complete_ang_frame(na_vec(&j.axis)));
+            let (locked, axis) = match j.kind {
+                JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
+                _ => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
+            };
+            let (lower, upper) = j.bounds();
+            let max_force =
+                j.limit.map_or(
+                    f64::MAX,
+                    |l| if l.effort > 0.0 { l.effort } else { f64::MAX },
+                );
+            let mut data = GenericJoint::new(locked);
+            data.set_local_frame1(iso_to_pose(&j.origin) * axis_frame)
+                .set_local_frame2(axis_frame)
+                .set_contacts_enabled(false)
+                .set_motor_model(axis, MotorModel::ForceBased)
+                .set_motor_max_force(axis, max_force);
+            if lower.is_finite() && upper.is_finite() {
+                data.set_limits(axis, [lower, upper]);
+            }
+            world
+                .multibody_joints
+                .insert(body_handles[j.parent_body], body_handles[i + 1], data, true)
+                .ok_or_else(|| SimError::ArmModel {
+                    reason: format!("Rapier refused joint `{}` in the multibody", j.name),
+                })?;
+            let link_id = world
+                .multibody_joints
+                .rigid_body_link(body_handles[i + 1])
+                .expect("inserted above")
+                .id;
+            joints.push(JointSlot {
+                link_id,
+                axis,
+                lower,
+                upper,
+                max_force,
+            });
+        }
+        let multibody = world
+            .multibody_joints
+            .rigid_body_link(body_handles[0])
+            .map(|l| l.multibody)
+            .ok_or_else(|| SimError::ArmModel {
+                reason: "the chain has no moving joint".into(),
+            })?;
+        {
+            let mb = world
+                .multibody_joints
+                .get_multibody_mut(multibody)
+                .expect("multibody exists");
+            mb.set_self_contacts_enabled(false);
+            mb.damping_mut().fill(cfg.joint_damping);
+            for (slot, &q) in joints.iter().zip(q0) {
+                mb.link_mut(slot.link_id)
+                    .expect("link exists")
+                    .joint
+                    .apply_displacement(&[q]);
+            }
+            mb.forward_kinematics(&world.bodies, false);
+            mb.update_rigid_bodies(&mut world.bodies, true);
+        }
+
+        let mut obstacle_bodies = Vec::with_capacity(obstacles.len());
+        let mut obstacle_colliders = Vec::with_capacity(obstacles.len());
+        for (i, o) in obstacles.iter().enumerate() {
+            let builder = if o.is_moving() {
+                RigidBodyBuilder::kinematic_position_based()
+            } else {
+                RigidBodyBuilder::fixed()
+            };
+            let h = world.insert_body(builder.pose(iso_to_pose(&o.pose_at(0.0))));
+            let (shape, local) = o.shape.to_parry();
+            let collider = ColliderBuilder::new(shape)
+                .position(local)
+                .collision_groups(obstacle_groups)
+                .active_collision_types(ActiveCollisionTypes::all())
+                .user_data(OBSTACLE_TAG | i as u128);
+            obstacle_colliders.push(world.insert_collider(collider, Some(h)));
+            obstacle_bodies.push(h);
+        }
+
+        let pairs = model.links.len() * obstacles.len();
+        Ok(PhysicsWorld {
+            world,
+            cfg: cfg.clone(),
+            multibody,
+            body_handles,
+            joints,
+            q_ref: q0.to_vec(),
+            q_prev: q0.to_vec(),
+            q_now: q0.to_vec(),
+            obstacles: obstacles.to_vec(),
+            obstacle_bodies,
+            obstacle_colliders,
+            steps: 0,
+            touching: vec![false; pairs],
+            touching_prev: vec![false; pairs],
+            events: 0,
+            ticks_in_contact: 0,
+            max_penetration: 0.0,
+            first: None,
+            model,
+        })
+    }
+
+    /// Number of joints (chain order).
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    pub fn config(&self) -> &PhysicsConfig {
+        &self.cfg
+    }
+
+    /// What the model builder skipped (mesh collisions, branches off the chain).
+    pub fn warnings(&self) -> &[String] {
+        &self.model.warnings
+    }
+
+    /// Simulated time (s): steps taken times dt.
+    pub fn time(&self) -> f64 {
+        self.steps as f64 * self.cfg.dt
+    }
+
+    /// One physics step of dt: motors toward `qdot_cmd` (chain order), kinematic obstacles
+    /// moved to their poses at the new time, contacts counted.
+    ///
+    /// Panics if `qdot_cmd.len() != self.dof()`.
+    pub fn step(&mut self, qdot_cmd: &[f64]) {
+        assert_eq!(qdot_cmd.len(), self.joints.len(), "one rate per joint");
+        let dt = self.cfg.dt;
+        let mb = self
+            .world
+            .multibody_joints
+            .get_multibody_mut(self.multibody)
+            .expect("multibody exists");
+        for (i, slot) in self.joints.iter().enumerate() {
+            // Rapier clamps the target rate at the limits; a NaN command becomes a stop.
+            let v = if qdot_cmd[i].is_finite() {
+                qdot_cmd[i]
+            } else {
+                0.0
+            };
+            let data = &mut mb.link_mut(slot.link_id).expect("link exists").joint.data;
+            match self.cfg.motor {
+                MotorMode::Velocity { damping } => {
+                    data.set_motor_velocity(slot.axis, v, damping);
+                }
+                MotorMode::PositionVelocity { stiffness, damping } => {
+                    // q(t + dt) = q_ref(t) + v dt when the motor is stiff: the target is the
+                    // integrated command at the start of the step.
+                    data.set_motor(slot.axis, self.q_ref[i], v, stiffness, damping);
+                }
+            }
+            self.q_ref[i] = (self.q_ref[i] + v * dt).clamp(slot.lower, slot.upper);
+        }
+        let t_next = (self.steps + 1) as f64 * dt;
+        for (o, h) in self.obstacles.iter().zip(&self.obstacle_bodies) {
+            if o.is_moving() {
+                self.world.bodies[*h].set_next_kinematic_position(iso_to_pose(&o.pose_at(t_next)));
+            }
+        }
+        self.world.step();
+        self.steps += 1;
+        std::mem::swap(&mut self.q_prev, &mut self.q_now);
+        let mb = self
+            .world
+            .multibody_joints
+            .get_multibody(self.multibody)
+            .expect("multibody exists");
+        read_positions(mb, &self.joints, &mut self.q_now);
+        self.count_contacts();
+    }
+
+    /// Reads the narrow phase. Contacts are those Rapier computed for this step, i.e. at the
+    /// poses at the start of the step (one step of lag).
+    fn count_contacts(&mut self) {
+        std::mem::swap(&mut self.touching, &mut self.touching_prev);
+        self.touching.fill(false);
+        let n_obs = self.obstacles.len();
+        let mut any = false;
+        for (oi, &oc) in self.obstacle_colliders.iter().enumerate() {
+            for pair in self.world.narrow_phase.contact_pairs_with(oc) {
+                let other = if pair.collider1 == oc {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                let Some(c) = self.world.colliders.get(other) else {
+                    continue;
+                };
+                if c.user_data & OBSTACLE_TAG != 0 {
+                    continue;
+                }
+                let link = c.user_data as usize;
+                let Some((_, deepest)) = pair.find_deepest_contact() else {
+                    continue;
+                };
+                if deepest.dist <= self.cfg.contact_tolerance {
+                    any = true;
+                    self.touching[link * n_obs + oi] = true;
+                    self.max_penetration = self.max_penetration.max(-deepest.dist);
+                }
+            }
+        }
+        for (k, (&now, &before)) in self.touching.iter().zip(&self.touching_prev).enumerate() {
+            if now && !before {
+                self.events += 1;
+                if self.first.is_none() {
+                    self.first = Some((self.time(), k / n_obs, k % n_obs));
+                }
+            }
+        }
+        if any {
+            self.ticks_in_contact += 1;
+        }
+    }
+
+    /// Joint positions from the multibody coordinates, chain order.
+    pub fn joint_positions(&self, out: &mut [f64]) {
+        out.copy_from_slice(&self.q_now);
+    }
+
+    /// Joint rates over the last step, (q(t) - q(t - dt)) / dt, from the multibody coordinates
+    /// (zero before the first step), chain order. These are the rates the positions were
+    /// integrated with; see `solver_joint_velocities` for Rapier's own.
+    pub fn joint_velocities(&self, out: &mut [f64]) {
+        assert_eq!(out.len(), self.joints.len());
+        for ((o, a), b) in out.iter_mut().zip(&self.q_now).zip(&self.q_prev) {
+            *o = (a - b) / self.cfg.dt;
+        }
+    }
+
+    /// Rapier's generalized joint velocities after the last step, chain order. With the
+    /// position-plus-velocity motor they differ from the rate the positions moved at by the
+    /// motor's position-correction term (measured: 0.454 against 0.471 rad/s at a 1.8e-4 rad
+    /// position error).
+    pub fn solver_joint_velocities(&self, out: &mut [f64]) {
+        assert_eq!(out.len(), self.joints.len());
+        let mb = self.multibody();
+        for (o, slot) in out.iter_mut().zip(&self.joints) {
+            *o = mb.joint_velocity(mb.link(slot.link_id).expect("link exists"))[0];
+        }
+    }
+
+    /// The position target of the position-plus-velocity motor: q0 + sum of qdot_cmd dt,
+    /// clamped to the joint limits.
+    pub fn integrated_command(&self) -> &[f64] {
+        &self.q_ref
+    }
+
+    /// The effort limit of each joint's motor (N m or N; `f64::MAX` when the URDF has none).
+    pub fn effort_limits(&self, out: &mut [f64]) {
+        for (o, s) in out.iter_mut().zip(&self.joints) {
+            *o = s.max_force;
+        }
+    }
+
+    fn multibody(&self) -> &rapier3d_f64::dynamics::Multibody {
+        self.world
+            .multibody_joints
+            .get_multibody(self.multibody)
+            .expect("multibody exists")
+    }
+
+    pub fn contacts(&self) -> ContactStats {
+        ContactStats {
+            events: self.events,
+            ticks_in_contact: self.ticks_in_contact,
+            touching_now: self.touching.iter().any(|&t| t),
+            max_penetration: self.max_penetration,
+            first: self.first.map(|(t, l, o)| {
+                (
+                    t,
+                    self.model.links[l].0.clone(),
+                    self.obstacles[o].name.clone(),
+                )
+            }),
+        }
+    }
+
+    /// Names of the simulated URDF links (base first); indices for `link_pose`.
+    pub fn link_names(&self) -> impl Iterator<Item = &str> {
+        self.model.links.iter().map(|(n, _, _)| n.as_str())
+    }
+
+    /// World pose of simulated link `i` (see `link_names`), from the Rapier bodies.
+    pub fn link_pose(&self, i: usize) -> Isometry3<f64> {
+        let (_, body, local) = &self.model.links[i];
+        pose_to_iso(self.world.bodies[self.body_handles[*body]].position()) * local
+    }
+
+    /// World pose of the link named `name`, if simulated.
+    pub fn link_pose_by_name(&self, name: &str) -> Option<Isometry3<f64>> {
+        let i = self.model.links.iter().position(|(n, _, _)| n == name)?;
+        Some(self.link_pose(i))
+    }
+
+    /// Pose of obstacle `i` in the Rapier world.
+    pub fn obstacle_pose(&self, i: usize) -> Isometry3<f64> {
+        pose_to_iso(self.world.bodies[self.obstacle_bodies[i]].position())
+    }
+
+    /// Total mass of the simulated arm's moving bodies as Rapier sees it (kg).
+    pub fn arm_mass(&self) -> f64 {
+        self.body_handles[1..]
+            .iter()
+            .map(|h| self.world.bodies[*h].mass())
+            .sum()
+    }
+
+    /// Centre of mass of the whole moving arm, world frame, from the Rapier bodies.
+    pub fn arm_center_of_mass(&self) -> Point3<f64> {
+        let mut acc = Vector3::zeros();
+        let mut m = 0.0;
+        for h in &self.body_handles[1..] {
+            let b = &self.world.bodies[*h];
+            let c = b.center_of_mass();
+            acc += Vector3::new(c.x, c.y, c.z) * b.mass();
+            m += b.mass();
+        }
+        Point3::from(acc / m)
+    }
+
+    /// The signed distance between link `link` and obstacle `obstacle` from parry directly
+    /// (for tests and diagnostics; allocates nothing).
+    pub fn obstacle_point_distance(&self, obstacle: usize, p: &Point3<f64>) -> f64 {
+        let h = self.obstacle_colliders[obstacle];
+        let c = &self.world.colliders[h];
+        let q = point_to_vec(p);
+        let proj = c.shape().project_point(c.position(), q, false);
+        let d = (q - proj.point).length();
+        if proj.is_inside { -d } else { d }
+    }
+}
