@@ -41,8 +41,8 @@ pub enum PriorityError {
     },
     #[error("stack has n = {stack}, solver was made for n = {solver}")]
     DofMismatch { stack: usize, solver: usize },
-    #[error("the order is not a permutation of the {len} tasks")]
-    BadPermutation { len: usize },
+    #[error("the order is not a permutation of the stack's tasks")]
+    BadPermutation,
     #[error("task index {index} out of range for {len} tasks")]
     TaskIndex { index: usize, len: usize },
     #[error(

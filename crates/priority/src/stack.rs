@@ -173,7 +173,7 @@ impl Stack {
     /// Reorders the tasks: new task `i` is old task `order[i]`.
     pub fn permute(&mut self, order: &[usize]) -> Result<(), PriorityError> {
         let len = self.len();
-        let bad = PriorityError::BadPermutation { len };
+        let bad = PriorityError::BadPermutation;
         if order.len() != len {
             return Err(bad);
         }
