@@ -38,12 +38,12 @@ fn bench(c: &mut Criterion) {
         start,
         0.15,
         Vector3::x(),
-        Vector3::z(),
+        Vector3::new(0.0, -1.0, 1.0),
         TimeLaw::Quintic { duration: 8.0 },
     )
     .unwrap();
     // Beside the elbow: the elbow is dangerous, so every policy has a collision task in the stack.
-    let ball = Ball(Point3::new(0.4226, 0.0512, 0.6164), 0.04);
+    let ball = Ball(Point3::new(0.4226, 0.0512, 0.5664), 0.04);
     let mut group = c.benchmark_group("control_tick");
     for (name, policy, solver, points) in [
         (

@@ -65,14 +65,14 @@ pub fn point_at(chain: &Chain, link: &str, offset: [f64; 3], q: &[f64]) -> Point
 }
 
 /// DESIGN.md's circle: radius 0.15 m through the initial end-effector position, in the plane
-/// normal to x, quintic over 8 s then a hold.
+/// normal to x, centre below and beside the start (as the seed scenes), quintic over 8 s.
 pub fn seed_circle(chain: &Chain, q0: &[f64]) -> Trajectory {
     let start = point_at(chain, "flange", [0.0; 3], q0);
     Trajectory::circle_through(
         start,
         0.15,
         Vector3::x(),
-        Vector3::z(),
+        Vector3::new(0.0, -1.0, 1.0),
         TimeLaw::Quintic { duration: 8.0 },
     )
     .unwrap()
