@@ -137,11 +137,10 @@ impl ObstacleSpec {
         }
         match &self.motion {
             None => {}
-            Some(Motion::Linear { velocity }) => {
-                if !finite3(velocity) {
-                    return Err(ctx(format!("velocity must be finite, got {velocity:?}")));
-                }
+            Some(Motion::Linear { velocity }) if !finite3(velocity) => {
+                return Err(ctx(format!("velocity must be finite, got {velocity:?}")));
             }
+            Some(Motion::Linear { .. }) => {}
             Some(Motion::Sine { amplitude, period }) => {
                 if !finite3(amplitude) {
                     return Err(ctx(format!("amplitude must be finite, got {amplitude:?}")));

@@ -43,7 +43,13 @@ pub enum MotorMode {
     PositionVelocity { stiffness: f64, damping: f64 },
 }
 
-/// Physics parameters. `Default` is the setting the tests and the README figures use.
+/// Physics parameters. `Default` is the setting the tests and the README figures use:
+/// dt 1 ms, gravity -9.81 along z, the position-plus-velocity motor with stiffness 1e6 N m/rad
+/// and damping 1e3 N m s/rad, one solver iteration. Measured on the LWR4 with gravity, 10 s:
+/// |q - q_int| <= 4.8e-5 rad (hold, constant rate and sine commands), against 2.9e-2 to
+/// 7.1e-2 rad of drift for a velocity motor of factor 1e4 (`tests/physics.rs`,
+/// `motor_modes_measured`). One iteration tracks better than four (9e-5 against 2e-4 rad on the
+/// sine) and halves the step time; contact penetration is the same (1.1–1.2 mm).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PhysicsConfig {
     /// Physics step (s).
@@ -66,10 +72,10 @@ impl Default for PhysicsConfig {
             gravity: [0.0, 0.0, -9.81],
             motor: MotorMode::PositionVelocity {
                 stiffness: 1e6,
-                damping: 1e4,
+                damping: 1e3,
             },
             joint_damping: 0.0,
-            solver_iterations: 4,
+            solver_iterations: 1,
             contact_tolerance: 0.0,
         }
     }

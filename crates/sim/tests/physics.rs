@@ -141,6 +141,10 @@ fn motor_modes_measured() {
             stiffness: 1e6,
             damping: 1e4,
         },
+        MotorMode::PositionVelocity {
+            stiffness: 1e7,
+            damping: 1e3,
+        },
     ];
     let hold = |_t: f64, out: &mut [f64]| out.fill(0.0);
     for motor in modes {
@@ -169,8 +173,8 @@ fn position_velocity_motor_tracks_the_integrated_command_with_gravity_on() {
     let (robot, chain) = lwr4();
     let cfg = PhysicsConfig::default();
     assert_eq!(cfg.gravity, [0.0, 0.0, -9.81]);
-    // Measured (release): sine 2.1e-4 rad max (a lag of 0.4 ms at 0.47 rad/s), rate RMS
-    // 2.0e-4 rad/s; constant rate 4.5e-5 rad; hold 1.5e-5 rad (gravity sag).
+    // Measured (release, 10 s): sine 4.0e-5 rad max, rate RMS 6e-6 rad/s; constant rate
+    // 4.8e-5 rad; hold 1.6e-5 rad (gravity sag).
     let sine = track(&robot, &chain, &cfg, 4.0, sine_cmd);
     assert!(sine.pos_max < 1e-3 && sine.rate_rms < 1e-3, "sine {sine:?}");
     let constant = track(&robot, &chain, &cfg, 4.0, const_cmd);
@@ -192,7 +196,7 @@ fn velocity_motor_drifts_under_gravity_where_the_position_velocity_motor_does_no
     };
     let drift = track(&robot, &chain, &velocity, 4.0, hold).pos_final;
     let pv = track(&robot, &chain, &PhysicsConfig::default(), 4.0, hold).pos_final;
-    // Measured over 10 s: 1.5e-2 rad against 1.5e-5 rad.
+    // Measured over 10 s: 2.9e-2 rad against 1.6e-5 rad.
     assert!(
         drift > 1e-3 && drift > 50.0 * pv,
         "velocity {drift:e}, pos+vel {pv:e}"
