@@ -486,8 +486,7 @@ impl Scene {
         for o in file.obstacles {
             let span = o.span();
             let spec = o.into_inner();
-            spec.validate()
-                .map_err(|m| invalid(span.clone(), format!("obstacle `{}`: {m}", spec.name)))?;
+            spec.validate().map_err(|m| invalid(span.clone(), m))?;
             if obstacles.iter().any(|p: &ObstacleSpec| p.name == spec.name) {
                 return Err(invalid(
                     span,
