@@ -26,6 +26,32 @@ fn stack(n: usize, dims: &[usize], seed: u64) -> Stack {
     s
 }
 
+/// The seed stack with task 0's rows scaled to singular values near (1, 0.5, 0.01): below the
+/// damping threshold, so both solvers take their SVD (Jacobi) path for it.
+fn near_singular_seed() -> Stack {
+    let mut s = stack(7, &[3, 1, 1, 1], 7);
+    let mut a0 = s.task_a(0).clone_owned();
+    let b0: Vec<f64> = s.task_b(0).iter().copied().collect();
+    // Make row 2 nearly row 0 + row 1.
+    for j in 0..7 {
+        a0[(2, j)] = a0[(0, j)] + a0[(1, j)] + 0.01 * ((j as f64) * 0.7).sin();
+    }
+    let rest: Vec<(nalgebra::DMatrix<f64>, Vec<f64>)> = (1..4)
+        .map(|k| {
+            (
+                s.task_a(k).clone_owned(),
+                s.task_b(k).iter().copied().collect(),
+            )
+        })
+        .collect();
+    s.clear();
+    s.push(a0.as_view(), &b0).unwrap();
+    for (a, b) in &rest {
+        s.push(a.as_view(), b).unwrap();
+    }
+    s
+}
+
 fn bench(c: &mut Criterion) {
     let damping = Damping::default();
     let cases: [(&str, usize, &[usize]); 4] = [
@@ -53,6 +79,30 @@ fn bench(c: &mut Criterion) {
         }
         group.finish();
     }
+    let s = near_singular_seed();
+    let mut solver = Solver::new(7, s.rows(), s.len());
+    let mut group = c.benchmark_group("seed, task 0 near-singular (SVD path) n7");
+    for (label, kind) in [
+        ("tpm", SolverKind::Tpm),
+        ("ss", SolverKind::SicilianoSlotine),
+    ] {
+        assert!(
+            solver
+                .solve(kind, &s, &damping)
+                .unwrap()
+                .singular_values(0)
+                .is_some()
+        );
+        group.bench_function(label, |bch| {
+            bch.iter(|| {
+                let sol = solver
+                    .solve(kind, black_box(&s), black_box(&damping))
+                    .unwrap();
+                black_box(sol.x()[0])
+            })
+        });
+    }
+    group.finish();
 }
 
 criterion_group!(benches, bench);

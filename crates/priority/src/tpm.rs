@@ -23,9 +23,10 @@ use crate::solver::{Solution, Workspace, push_state};
 use crate::{Damping, Stack};
 
 /// Fraction of a column's norm below which Gram–Schmidt orthogonalizes a second time
-/// ("twice is enough"; Rutishauser's factor 10: one pass that cancels less than that loses at
-/// most about 10 eps of orthogonality, and every dependent column, whose norm cancels to
-/// rounding, always gets the second pass).
+/// ("twice is enough", with Rutishauser's factor 10: a pass that cancels less than that
+/// leaves the new column orthogonal to the others to about 10 eps). Every dependent column,
+/// whose norm cancels to rounding, gets the second pass. (1/sqrt 2, the DGKS value, costs a
+/// second pass on most columns of a 6-row stack on 7 joints, for no change in the tests.)
 const REORTHOGONALIZE: f64 = 0.1;
 
 pub(crate) fn solve(
@@ -60,7 +61,7 @@ pub(crate) fn solve(
     }
 }
 
-/// Modified Gram–Schmidt with selective re-orthogonalization on the columns of `A^T`, in stack
+/// Classical Gram–Schmidt with selective re-orthogonalization on the columns of `A^T`, in stack
 /// order: `A^T = Q R`, R upper triangular (m x m). A column whose remainder has norm at most
 /// `cut` is dependent: zero Q column and zero R row.
 fn qr(stack: &Stack, cut: f64, ws: &mut Workspace) {
@@ -84,16 +85,19 @@ fn qr(stack: &Stack, cut: f64, ws: &mut Workspace) {
         let mut after = before;
         if before > cut {
             for _pass in 0..2 {
-                for j in 0..i {
-                    if ws.dependent[j] {
-                        continue;
+                // Classical Gram–Schmidt: all coefficients from the same v (independent dot
+                // products), then one update. Dependent q_j are zero and drop out.
+                let coef = &mut ws.t1[..i];
+                for (j, c) in coef.iter_mut().enumerate() {
+                    *c = dot(&done[j * n..(j + 1) * n], qi);
+                }
+                for (j, &c) in coef.iter().enumerate() {
+                    if c != 0.0 {
+                        for (v, q) in qi.iter_mut().zip(&done[j * n..(j + 1) * n]) {
+                            *v -= c * q;
+                        }
+                        rcol[j] += c;
                     }
-                    let qj = &done[j * n..(j + 1) * n];
-                    let rji = dot(qj, qi);
-                    for (v, q) in qi.iter_mut().zip(qj) {
-                        *v -= rji * q;
-                    }
-                    rcol[j] += rji;
                 }
                 after = norm(qi);
                 if after > REORTHOGONALIZE * before {
