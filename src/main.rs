@@ -25,6 +25,8 @@ enum Command {
     Solve(cli::solve::Args),
     /// Simulate one scene: the controller drives the arm among the obstacles; log to MCAP.
     Run(cli::run::Args),
+    /// Reproduce §4: every seed scene, both policies, TPM and Siciliano–Slotine; figures + table.
+    Report(cli::report::Args),
 }
 
 fn main() -> ExitCode {
@@ -40,6 +42,7 @@ fn main() -> ExitCode {
         Command::Kinematics(args) => cli::kinematics::main(args),
         Command::Solve(args) => cli::solve::main(args),
         Command::Run(args) => cli::run::main(args),
+        Command::Report(args) => cli::report::main(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,6 +1,7 @@
 //! One module per subcommand; each exposes `Args` (clap) and `main(Args) -> Result<(), CliError>`.
 
 pub mod kinematics;
+pub mod report;
 pub mod run;
 pub mod solve;
 

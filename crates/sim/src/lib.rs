@@ -4,6 +4,7 @@ pub mod error;
 pub mod obstacles;
 pub mod physics;
 pub mod record;
+pub mod report;
 pub mod run;
 pub mod scene;
 pub mod summary;

@@ -1,0 +1,427 @@
+//! `tpm report`: the experiments of §4 as one command. Every seed scene runs under both
+//! insertion policies where the report compares them (far, near, on-path) or its own policy
+//! (the cluttered scenes), each with the TPM and again with Siciliano–Slotine; each run writes
+//! its MCAP log, and the TPM runs give the figures (plotters, PNG) and `results.md`: the
+//! summary table, the TPM/Siciliano–Slotine agreement and the findings of §4, each measured.
+
+mod figures;
+mod results;
+mod trace;
+
+pub use figures::{FIGURE_HEIGHT, FIGURE_WIDTH, FigureError, figure_files, font_loaded};
+pub use results::{
+    Finding, SolverComparison, TOLERANCE_CLOSED_LOOP, TOLERANCE_SAME_STATE, cluttered_finding,
+    far_finding, findings, near_finding, on_path_finding, results_markdown, solver_comparison,
+};
+pub use trace::{Shadow, ShadowStats, Trace, max_command_difference};
+
+use crate::error::SimError;
+use crate::run::{Prepared, RunOptions, policy_name, solver_name};
+use crate::scene::{PhysicsMode, Scene};
+use crate::summary::Summary;
+use control::Policy;
+use priority::SolverKind;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// The scenes run under both policies (§4.1–§4.3).
+pub const POLICY_SCENES: [&str; 3] = ["far", "near", "on-path"];
+/// The cluttered scenes (§4.4), run with their file's policy.
+pub const CLUTTERED_SCENES: [&str; 2] = ["cluttered-2", "cluttered-3"];
+
+/// What `tpm report` was asked for.
+#[derive(Clone, Debug)]
+pub struct ReportOptions {
+    /// Where the logs, figures and `results.md` go.
+    pub out: PathBuf,
+    /// The folder holding `far.toml`, `near.toml`, ...
+    pub scenes: PathBuf,
+    /// Simulated time of every run, s [default: each scene's].
+    pub duration: Option<f64>,
+    /// [default: each scene's].
+    pub physics: Option<PhysicsMode>,
+    /// Runs at once (>= 1).
+    pub jobs: usize,
+}
+
+/// One run of the report: a scene file, a policy (`None`: the file's) and a solver.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RunSpec {
+    pub scene: String,
+    pub policy: Option<Policy>,
+    pub solver: SolverKind,
+}
+
+/// The report's runs: far, near and on-path under both policies, the cluttered scenes under
+/// their own, each with the TPM first and then Siciliano–Slotine.
+pub fn plan() -> Vec<RunSpec> {
+    let mut runs = Vec::new();
+    for solver in [SolverKind::Tpm, SolverKind::SicilianoSlotine] {
+        for scene in POLICY_SCENES {
+            for policy in [Policy::Always, Policy::OnDanger] {
+                runs.push(RunSpec {
+                    scene: scene.into(),
+                    policy: Some(policy),
+                    solver,
+                });
+            }
+        }
+        for scene in CLUTTERED_SCENES {
+            runs.push(RunSpec {
+                scene: scene.into(),
+                policy: None,
+                solver,
+            });
+        }
+    }
+    runs
+}
+
+/// `scene-policy-solver`, the run's name and the stem of its log.
+pub fn run_label(scene: &str, policy: Policy, solver: SolverKind) -> String {
+    format!("{scene}-{}-{}", policy_name(policy), solver_name(solver))
+}
+
+/// One finished run.
+#[derive(Clone, Debug)]
+pub struct RunResult {
+    pub label: String,
+    /// The scene file's stem (`far`, `cluttered-2`, ...).
+    pub scene: String,
+    pub policy: Policy,
+    pub solver: SolverKind,
+    pub summary: Summary,
+    pub trace: Trace,
+    pub log: PathBuf,
+    /// D and d of the run's controller, m.
+    pub critical: f64,
+    pub dangerous: f64,
+    pub obstacles: usize,
+    /// Controller period, s.
+    pub tick: f64,
+    /// TPM runs: the same-state comparison with Siciliano–Slotine.
+    pub shadow: Option<ShadowStats>,
+}
+
+impl RunResult {
+    /// Time during which the smallest distance over all points was below d, s.
+    pub fn time_below_dangerous(&self) -> f64 {
+        self.trace
+            .min_distance()
+            .iter()
+            .filter(|d| **d < self.dangerous)
+            .count() as f64
+            * self.tick
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReportError {
+    /// A scene that cannot be loaded or prepared: the user's input.
+    #[error("{source}")]
+    Scene {
+        scene: String,
+        #[source]
+        source: SimError,
+    },
+    #[error("--jobs must be at least 1, got {jobs}")]
+    Jobs { jobs: usize },
+    #[error("run {label}: {source}")]
+    Run {
+        label: String,
+        #[source]
+        source: SimError,
+    },
+    #[error("run {label}: the same-state solver check: {source}")]
+    Shadow {
+        label: String,
+        #[source]
+        source: control::ControlError,
+    },
+    #[error(transparent)]
+    Figure(#[from] FigureError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("interrupted")]
+    Interrupted,
+}
+
+impl ReportError {
+    /// The error lies in the user's input (a scene file, an argument).
+    pub fn is_input(&self) -> bool {
+        matches!(self, ReportError::Scene { .. } | ReportError::Jobs { .. })
+    }
+}
+
+/// What the runs tell their caller as they go.
+#[derive(Clone, Copy, Debug)]
+pub enum Progress<'a> {
+    Started {
+        label: &'a str,
+        index: usize,
+        total: usize,
+    },
+    /// About a hundred times per run.
+    Running {
+        label: &'a str,
+        index: usize,
+        t: f64,
+        duration: f64,
+    },
+    Finished {
+        label: &'a str,
+        index: usize,
+        total: usize,
+        wall_seconds: f64,
+    },
+}
+
+/// Loads and checks every scene of `specs` (errors before any run), then runs them on
+/// `options.jobs` threads; results come back in `specs` order.
+pub fn run_all(
+    options: &ReportOptions,
+    specs: &[RunSpec],
+    stop: &AtomicBool,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Vec<RunResult>, ReportError> {
+    if options.jobs == 0 {
+        return Err(ReportError::Jobs { jobs: 0 });
+    }
+    std::fs::create_dir_all(&options.out).map_err(|source| ReportError::Io {
+        path: options.out.clone(),
+        source,
+    })?;
+    let mut prepared = Vec::with_capacity(specs.len());
+    for spec in specs {
+        let path = options.scenes.join(format!("{}.toml", spec.scene));
+        let scene = Scene::load(&path).map_err(|e| ReportError::Scene {
+            scene: spec.scene.clone(),
+            source: e.into(),
+        })?;
+        let policy = spec.policy.unwrap_or(scene.controller.policy);
+        let label = run_label(&spec.scene, policy, spec.solver);
+        let run_options = RunOptions {
+            policy: Some(policy),
+            solver: Some(spec.solver),
+            physics: options.physics,
+            output: Some(options.out.join(format!("{label}.mcap"))),
+            duration: options.duration,
+            record: true,
+        };
+        let p = Prepared::new(scene, &run_options).map_err(|source| ReportError::Scene {
+            scene: spec.scene.clone(),
+            source,
+        })?;
+        prepared.push((spec.clone(), label, Mutex::new(Some(p))));
+    }
+
+    let total = prepared.len();
+    let next = AtomicUsize::new(0);
+    let results: Vec<Mutex<Option<Result<RunResult, ReportError>>>> =
+        (0..total).map(|_| Mutex::new(None)).collect();
+    let failed = AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        for _ in 0..options.jobs.min(total) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= total || failed.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    let (spec, label, cell) = &prepared[i];
+                    let Some(p) = cell.lock().ok().and_then(|mut c| c.take()) else {
+                        continue;
+                    };
+                    progress(Progress::Started {
+                        label,
+                        index: i,
+                        total,
+                    });
+                    let started = Instant::now();
+                    let result = run_one(spec, label, p, stop, &|t, duration| {
+                        progress(Progress::Running {
+                            label,
+                            index: i,
+                            t,
+                            duration,
+                        })
+                    });
+                    if result.is_err() {
+                        failed.store(true, Ordering::Relaxed);
+                    } else {
+                        progress(Progress::Finished {
+                            label,
+                            index: i,
+                            total,
+                            wall_seconds: started.elapsed().as_secs_f64(),
+                        });
+                    }
+                    if let Ok(mut slot) = results[i].lock() {
+                        *slot = Some(result);
+                    }
+                }
+            });
+        }
+    });
+    if stop.load(Ordering::Relaxed) {
+        return Err(ReportError::Interrupted);
+    }
+    let mut out = Vec::with_capacity(total);
+    for slot in results {
+        match slot.into_inner().ok().flatten() {
+            Some(r) => out.push(r?),
+            None => return Err(ReportError::Interrupted),
+        }
+    }
+    Ok(out)
+}
+
+fn run_one(
+    spec: &RunSpec,
+    label: &str,
+    mut prepared: Prepared,
+    stop: &AtomicBool,
+    progress: &dyn Fn(f64, f64),
+) -> Result<RunResult, ReportError> {
+    let joint_names: Vec<String> = prepared
+        .controller
+        .chain()
+        .joints()
+        .iter()
+        .map(|j| j.name.clone())
+        .collect();
+    let tick = prepared.scene.dt * f64::from(prepared.scene.control_divider);
+    let ticks = (prepared.duration / tick).ceil() as usize + 1;
+    let mut shadow = if spec.solver == SolverKind::Tpm {
+        Some(
+            Shadow::new(&prepared.controller, &prepared.scene.obstacles).map_err(|source| {
+                ReportError::Shadow {
+                    label: label.into(),
+                    source,
+                }
+            })?,
+        )
+    } else {
+        None
+    };
+    let mut trace = Trace::with_capacity(ticks);
+    let mut shadow_error = None;
+    let summary = crate::run::run(
+        &mut prepared,
+        stop,
+        &mut |t, d| progress(t, d),
+        &mut |frame| {
+            trace.push(frame, &joint_names);
+            if let Some(s) = shadow.as_mut()
+                && shadow_error.is_none()
+                && let Err(e) = s.step(frame)
+            {
+                shadow_error = Some(e);
+            }
+        },
+    )
+    .map_err(|source| ReportError::Run {
+        label: label.into(),
+        source,
+    })?;
+    if let Some(source) = shadow_error {
+        return Err(ReportError::Shadow {
+            label: label.into(),
+            source,
+        });
+    }
+    if summary.interrupted {
+        return Err(ReportError::Interrupted);
+    }
+    let c = prepared.controller.config();
+    Ok(RunResult {
+        label: label.into(),
+        scene: spec.scene.clone(),
+        policy: c.policy,
+        solver: c.solver,
+        critical: c.critical,
+        dangerous: c.dangerous,
+        obstacles: prepared.scene.obstacles.len(),
+        tick,
+        summary,
+        trace,
+        log: prepared.output.clone(),
+        shadow: shadow.map(|s| s.stats),
+    })
+}
+
+/// The files `write` produced.
+#[derive(Clone, Debug)]
+pub struct ReportFiles {
+    pub results: PathBuf,
+    pub figures: Vec<PathBuf>,
+    pub findings: Vec<Finding>,
+    pub comparison: SolverComparison,
+}
+
+/// Draws the figures of the TPM runs and writes `results.md` into `out`.
+pub fn write(out: &Path, runs: &[RunResult]) -> Result<ReportFiles, ReportError> {
+    let figures = figures::draw_all(out, runs)?;
+    let comparison = solver_comparison(runs);
+    let found = findings(runs);
+    let text = results_markdown(runs, &comparison, &found, &figures, out);
+    let results = out.join("results.md");
+    std::fs::write(&results, text).map_err(|source| ReportError::Io {
+        path: results.clone(),
+        source,
+    })?;
+    Ok(ReportFiles {
+        results,
+        figures,
+        findings: found,
+        comparison,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plan_runs_every_scene_with_both_solvers() {
+        let runs = plan();
+        assert_eq!(runs.len(), 2 * (3 * 2 + 2));
+        for solver in [SolverKind::Tpm, SolverKind::SicilianoSlotine] {
+            for scene in POLICY_SCENES {
+                for policy in [Policy::Always, Policy::OnDanger] {
+                    assert!(runs.contains(&RunSpec {
+                        scene: scene.into(),
+                        policy: Some(policy),
+                        solver
+                    }));
+                }
+            }
+            for scene in CLUTTERED_SCENES {
+                assert!(runs.contains(&RunSpec {
+                    scene: scene.into(),
+                    policy: None,
+                    solver
+                }));
+            }
+        }
+    }
+
+    #[test]
+    fn run_labels_name_scene_policy_and_solver() {
+        assert_eq!(
+            run_label("near", Policy::Always, SolverKind::Tpm),
+            "near-always-tpm"
+        );
+        assert_eq!(
+            run_label("on-path", Policy::OnDanger, SolverKind::SicilianoSlotine),
+            "on-path-on-danger-ss"
+        );
+    }
+}
