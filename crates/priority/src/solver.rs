@@ -96,9 +96,7 @@ pub(crate) struct Workspace {
     pub mr: usize,
     /// TPM: `Q` (n x m, ld n), initially `A^T`. Pinv: `A^T V`.
     pub q: Vec<f64>,
-    /// TPM: `R` (m x m, ld max_rows).
-    pub r: Vec<f64>,
-    /// TPM: the Gauss–Jordan iterate (m x m, ld max_rows).
+    /// TPM: R, then the Gauss–Jordan iterate (m x m, ld max_rows).
     pub g: Vec<f64>,
     /// TPM: `E^T b`, where E is the product of the Gauss–Jordan row operations.
     pub w: Vec<f64>,
@@ -144,7 +142,6 @@ impl Solver {
         let ws = Workspace {
             mr,
             q: vec![0.0; n * mr],
-            r: vec![0.0; mr * mr],
             g: vec![0.0; mr * mr],
             w: vec![0.0; mr],
             blk: vec![0.0; big * mr],

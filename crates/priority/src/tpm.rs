@@ -62,7 +62,8 @@ pub(crate) fn solve(
 }
 
 /// Classical Gram–Schmidt with selective re-orthogonalization on the columns of `A^T`, in stack
-/// order: `A^T = Q R`, R upper triangular (m x m). A column whose remainder has norm at most
+/// order: `A^T = Q R`, R upper triangular (m x m), written into `ws.g` where the elimination
+/// works on it in place. A column whose remainder has norm at most
 /// `cut` is dependent: zero Q column and zero R row.
 fn qr(stack: &Stack, cut: f64, ws: &mut Workspace) {
     let n = stack.n();
@@ -77,7 +78,7 @@ fn qr(stack: &Stack, cut: f64, ws: &mut Workspace) {
         }
     }
     for i in 0..m {
-        let rcol = &mut ws.r[i * mr..i * mr + m];
+        let rcol = &mut ws.g[i * mr..i * mr + m];
         rcol.fill(0.0);
         let (done, rest) = ws.q.split_at_mut(i * n);
         let qi = &mut rest[..n];
@@ -120,7 +121,7 @@ fn qr(stack: &Stack, cut: f64, ws: &mut Workspace) {
     // no later column projects on a dependent q_i.
 }
 
-/// Block Gauss–Jordan on R (§1.3): for each task k in order, block row k times the damped
+/// Block Gauss–Jordan on R (§1.3), in place in `ws.g`: for each task k in order, block row k times the damped
 /// pseudo-inverse `P_k` of its pivot `R_kk`, then the blocks above the pivot eliminated with
 /// it. Accumulates `w = E^T b`: `w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i)`, with `G_ik` as it
 /// stands before step k.
@@ -129,9 +130,6 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
     let mr = ws.mr;
     let (_, b) = stack.raw();
     let tiny = (cut * 1e-3) * (cut * 1e-3);
-    for c in 0..m {
-        ws.g[c * mr..c * mr + m].copy_from_slice(&ws.r[c * mr..c * mr + m]);
-    }
     for k in 0..stack.len() {
         let rows = stack.task_rows(k);
         let (s, mk) = (rows.start, rows.len());
