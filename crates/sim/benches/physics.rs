@@ -27,7 +27,11 @@ fn physics_step(c: &mut Criterion) {
             // A slow oscillation: the arm keeps moving but stays in its workspace.
             let s = (world.time() * std::f64::consts::TAU / 4.0).sin();
             for (i, ui) in u.iter_mut().enumerate() {
-                *ui = if i % 2 == 0 { 0.2 * s } else { -0.2 * s };
+                *ui = if i.is_multiple_of(2) {
+                    0.2 * s
+                } else {
+                    -0.2 * s
+                };
             }
             world.step(black_box(&u));
         })

@@ -13,7 +13,7 @@
 //! Units and frames: SI, world z up; Rapier's own math types (glam) stay inside this file.
 
 use crate::error::SimError;
-use crate::obstacles::{ObstacleSpec, iso_to_pose, point_to_vec, pose_to_iso, y_to_z};
+use crate::obstacles::{ObstacleSpec, iso_to_pose, pose_to_iso, y_to_z};
 use kinematics::Chain;
 use kinematics::urdf::{JointKind, Limit, Robot, Shape};
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -39,7 +39,8 @@ pub enum MotorMode {
     Velocity { damping: f64 },
     /// Position-plus-velocity servo on the integrated command q_ref = q0 + sum qdot_cmd dt:
     /// tau = stiffness (q_ref - q) + damping (qdot_cmd - qdot). No drift: the position error
-    /// stays bounded by tau_g / stiffness.
+    /// stays bounded by tau_g / stiffness. q_ref is clamped to the joint limits; it keeps
+    /// running while an obstacle blocks the arm, which then pushes with up to its effort limit.
     PositionVelocity { stiffness: f64, damping: f64 },
 }
 
@@ -48,8 +49,9 @@ pub enum MotorMode {
 /// and damping 1e3 N m s/rad, one solver iteration. Measured on the LWR4 with gravity, 10 s:
 /// |q - q_int| <= 4.8e-5 rad (hold, constant rate and sine commands), against 2.9e-2 to
 /// 7.1e-2 rad of drift for a velocity motor of factor 1e4 (`tests/physics.rs`,
-/// `motor_modes_measured`). One iteration tracks better than four (9e-5 against 2e-4 rad on the
-/// sine) and halves the step time; contact penetration is the same (1.1–1.2 mm).
+/// `motor_modes_measured`). One solver iteration tracks better than four (4 s sine, stiffness
+/// 1e6, damping 1e4: 9.4e-5 against 2.0e-4 rad) at half the step time (20 against 40 us);
+/// contact penetration is the same (1.1–1.2 mm).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PhysicsConfig {
     /// Physics step (s).
@@ -315,7 +317,7 @@ impl ArmModel {
             }
         }
         if let Some(k) =
-            (1..bodies.len()).find(|&k| bodies[k].mass.partial_cmp(&0.0).is_none_or(|o| o.is_le()))
+            (1..bodies.len()).find(|&k| !bodies[k].mass.is_finite() || bodies[k].mass <= 0.0)
         {
             return Err(SimError::ArmModel {
                 reason: format!(
@@ -570,9 +572,8 @@ impl PhysicsWorld {
             };
             body_handles.push(world.insert_body(builder.pose(iso_to_pose(&poses[k]))));
         }
-        for (ci, c) in model.collisions.iter().enumerate() {
+        for c in &model.collisions {
             let (shape, local) = urdf_shape(&c.shape).expect("meshes were filtered out");
-            let _ = ci;
             let collider = ColliderBuilder::new(shape)
                 .position(iso_to_pose(&c.origin) * local)
                 .density(0.0)
@@ -913,16 +914,5 @@ impl PhysicsWorld {
             m += b.mass();
         }
         Point3::from(acc / m)
-    }
-
-    /// The signed distance between link `link` and obstacle `obstacle` from parry directly
-    /// (for tests and diagnostics; allocates nothing).
-    pub fn obstacle_point_distance(&self, obstacle: usize, p: &Point3<f64>) -> f64 {
-        let h = self.obstacle_colliders[obstacle];
-        let c = &self.world.colliders[h];
-        let q = point_to_vec(p);
-        let proj = c.shape().project_point(c.position(), q, false);
-        let d = (q - proj.point).length();
-        if proj.is_inside { -d } else { d }
     }
 }

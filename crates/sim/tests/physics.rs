@@ -104,14 +104,14 @@ fn track(
 fn sine_cmd(t: f64, out: &mut [f64]) {
     let w = std::f64::consts::TAU / 4.0;
     for (i, o) in out.iter_mut().enumerate() {
-        let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+        let sign = if i.is_multiple_of(2) { 1.0 } else { -1.0 };
         *o = sign * 0.3 * w * (w * t).sin();
     }
 }
 
 fn const_cmd(_t: f64, out: &mut [f64]) {
     for (i, o) in out.iter_mut().enumerate() {
-        *o = if i % 2 == 0 { 0.1 } else { -0.1 };
+        *o = if i.is_multiple_of(2) { 0.1 } else { -0.1 };
     }
 }
 
@@ -269,8 +269,8 @@ fn rapier_link_poses_equal_the_chain_forward_kinematics_at_the_multibody_coordin
     let mut w = PhysicsWorld::new(&robot, &chain, &Q0, &[], &PhysicsConfig::default()).unwrap();
     let mut q = [0.0; 7];
     let mut u = [0.0; 7];
-    for k in 0..=600 {
-        if k % 300 == 0 {
+    for k in 0..=600usize {
+        if k.is_multiple_of(300) {
             w.joint_positions(&mut q);
             for (name, pose) in chain_poses(&chain, &q) {
                 let rapier = w.link_pose_by_name(&name).expect("simulated link");
@@ -445,9 +445,9 @@ fn an_obstacle_moving_into_the_still_arm_is_a_contact_and_is_where_pose_at_says(
     let obstacles = [o, sine];
     let mut w =
         PhysicsWorld::new(&robot, &chain, &Q0, &obstacles, &PhysicsConfig::default()).unwrap();
-    for k in 1..=1000 {
+    for k in 1..=1000usize {
         w.step(&[0.0; 7]);
-        if k % 100 == 0 {
+        if k.is_multiple_of(100) {
             for (i, spec) in obstacles.iter().enumerate() {
                 let err = (w.obstacle_pose(i).translation.vector
                     - spec.pose_at(w.time()).translation.vector)
