@@ -65,6 +65,10 @@ pub struct PhysicsConfig {
     pub solver_iterations: usize,
     /// A contact point whose signed distance is at most this (m) counts as touching.
     pub contact_tolerance: f64,
+    /// Hysteresis (m): a touching (link, obstacle) pair counts a new contact event only after
+    /// it has been more than `contact_tolerance + contact_release` apart, so a link grazing a
+    /// surface is one contact, not one per step.
+    pub contact_release: f64,
 }
 
 impl Default for PhysicsConfig {
@@ -79,6 +83,7 @@ impl Default for PhysicsConfig {
             joint_damping: 0.0,
             solver_iterations: 1,
             contact_tolerance: 0.0,
+            contact_release: 1e-3,
         }
     }
 }
@@ -114,6 +119,12 @@ impl PhysicsConfig {
         if !self.contact_tolerance.is_finite() {
             return bad("contact_tolerance must be finite".into());
         }
+        if !(self.contact_release.is_finite() && self.contact_release >= 0.0) {
+            return bad(format!(
+                "contact_release must be >= 0, got {}",
+                self.contact_release
+            ));
+        }
         Ok(())
     }
 }
@@ -121,7 +132,8 @@ impl PhysicsConfig {
 /// Arm–obstacle contacts since the start of the run.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ContactStats {
-    /// Contact starts: a (link, obstacle) pair going from apart to touching.
+    /// Contact starts: a (link, obstacle) pair going from apart (by more than the release
+    /// band) to touching.
     pub events: usize,
     /// Steps at the end of which some link touched some obstacle.
     pub ticks_in_contact: usize,
@@ -501,9 +513,12 @@ pub struct PhysicsWorld {
     obstacle_bodies: Vec<RigidBodyHandle>,
     obstacle_colliders: Vec<ColliderHandle>,
     steps: u64,
-    /// Touching state per (link, obstacle), row-major by link.
+    /// Per (link, obstacle), row-major by link: touching after the last step, and engaged
+    /// (touched and not yet apart by more than the release band).
     touching: Vec<bool>,
-    touching_prev: Vec<bool>,
+    /// Within the release band after the last step.
+    near: Vec<bool>,
+    engaged: Vec<bool>,
     events: usize,
     ticks_in_contact: usize,
     max_penetration: f64,
@@ -688,7 +703,8 @@ impl PhysicsWorld {
             obstacle_colliders,
             steps: 0,
             touching: vec![false; pairs],
-            touching_prev: vec![false; pairs],
+            near: vec![false; pairs],
+            engaged: vec![false; pairs],
             events: 0,
             ticks_in_contact: 0,
             max_penetration: 0.0,
@@ -769,9 +785,10 @@ impl PhysicsWorld {
     /// Reads the narrow phase. Contacts are those Rapier computed for this step, i.e. at the
     /// poses at the start of the step (one step of lag).
     fn count_contacts(&mut self) {
-        std::mem::swap(&mut self.touching, &mut self.touching_prev);
         self.touching.fill(false);
+        self.near.fill(false);
         let n_obs = self.obstacles.len();
+        let release = self.cfg.contact_tolerance + self.cfg.contact_release;
         let mut any = false;
         for (oi, &oc) in self.obstacle_colliders.iter().enumerate() {
             for pair in self.world.narrow_phase.contact_pairs_with(oc) {
@@ -787,23 +804,30 @@ impl PhysicsWorld {
                     continue;
                 }
                 let link = c.user_data as usize;
+                let k = link * n_obs + oi;
                 let Some((_, deepest)) = pair.find_deepest_contact() else {
                     continue;
                 };
                 if deepest.dist <= self.cfg.contact_tolerance {
                     any = true;
-                    self.touching[link * n_obs + oi] = true;
+                    self.touching[k] = true;
                     self.max_penetration = self.max_penetration.max(-deepest.dist);
+                    if !self.engaged[k] {
+                        self.events += 1;
+                        if self.first.is_none() {
+                            self.first = Some((self.time(), link, oi));
+                        }
+                    }
+                    self.engaged[k] = true;
+                }
+                if deepest.dist <= release {
+                    self.near[k] = true;
                 }
             }
         }
-        for (k, (&now, &before)) in self.touching.iter().zip(&self.touching_prev).enumerate() {
-            if now && !before {
-                self.events += 1;
-                if self.first.is_none() {
-                    self.first = Some((self.time(), k / n_obs, k % n_obs));
-                }
-            }
+        // Pairs Rapier no longer reports (beyond its prediction distance) are apart too.
+        for (e, n) in self.engaged.iter_mut().zip(&self.near) {
+            *e &= *n;
         }
         if any {
             self.ticks_in_contact += 1;

@@ -465,6 +465,41 @@ fn an_obstacle_moving_into_the_still_arm_is_a_contact_and_is_where_pose_at_says(
     assert!(contacts.touching_now);
 }
 
+/// A ball oscillating 0.6 mm about a point 0.3 mm off link_3's surface, ten periods.
+fn grazing_contacts(release: f64) -> sim::ContactStats {
+    let (robot, chain) = lwr4();
+    let (c, x) = link3_centre(&chain, &Q0);
+    let mut o = ball("grazer", c + x * 0.0903, 0.03);
+    o.motion = Some(sim::Motion::Sine {
+        amplitude: (x * 0.0006).into(),
+        period: 0.1,
+    });
+    let cfg = PhysicsConfig {
+        contact_release: release,
+        ..PhysicsConfig::default()
+    };
+    let mut w = PhysicsWorld::new(&robot, &chain, &Q0, &[o], &cfg).unwrap();
+    for _ in 0..1000 {
+        w.step(&[0.0; 7]);
+    }
+    w.contacts()
+}
+
+#[test]
+fn a_grazing_obstacle_is_one_contact_thanks_to_the_release_band() {
+    let banded = grazing_contacts(PhysicsConfig::default().contact_release);
+    assert_eq!(banded.events, 1, "{banded:?}");
+    assert!(
+        banded.ticks_in_contact > 100 && banded.ticks_in_contact < 900,
+        "{banded:?}"
+    );
+    let raw = grazing_contacts(0.0);
+    assert!(
+        raw.events >= 5,
+        "without the band every touch counts: {raw:?}"
+    );
+}
+
 // ---------------------------------------------------------------------------------------------
 // Bad input.
 
