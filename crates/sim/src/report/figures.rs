@@ -139,16 +139,21 @@ impl Panel {
     }
 }
 
-/// Values for a log axis: log10, with non-positive and tiny values at a floor ten decades below
-/// the largest value.
+/// Values for a log axis: log10, with non-positive and tiny values raised to a floor: half the
+/// 1st percentile of the positive values (so a zero error at t = 0 does not stretch the axis),
+/// and never more than ten decades below the largest value.
 fn log_values(lines: &mut [Line]) {
-    let max = lines
+    let mut positive: Vec<f64> = lines
         .iter()
         .flat_map(|l| l.segments.iter().flatten())
         .map(|p| p.1)
-        .filter(|v| v.is_finite())
-        .fold(0.0f64, f64::max);
-    let floor = if max > 0.0 { max * 1e-10 } else { 1e-12 };
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    positive.sort_by(f64::total_cmp);
+    let floor = match (positive.get(positive.len() / 100), positive.last()) {
+        (Some(low), Some(max)) => (0.5 * low).max(max * 1e-10),
+        _ => 1e-12,
+    };
     for l in lines {
         for s in &mut l.segments {
             for p in s.iter_mut() {
@@ -248,7 +253,8 @@ fn draw_panel<DB: DrawingBackend>(
     let formatter = move |v: &f64| y_label(axis, *v);
     let x_formatter = |v: &f64| format!("{v}");
     let mut mesh = chart.configure_mesh();
-    mesh.light_line_style(RGBColor(235, 235, 235));
+    mesh.light_line_style(RGBColor(245, 245, 245))
+        .max_light_lines(2);
     if text {
         mesh.x_desc("t [s]")
             .y_desc(panel.y_desc.as_str())
@@ -268,7 +274,7 @@ fn draw_panel<DB: DrawingBackend>(
         chart
             .draw_series(std::iter::once(PathElement::new(
                 vec![(t, lo), (t, hi)],
-                RGBColor(170, 170, 170).stroke_width(1),
+                RGBColor(250, 160, 160).stroke_width(1),
             )))
             .map_err(|e| e.to_string())?;
     }
@@ -518,7 +524,7 @@ pub(super) fn draw_all(out: &Path, runs: &[RunResult]) -> Result<Vec<PathBuf>, F
             )],
             per_run_panels(
                 &of_scene,
-                "priority stack order (grey: reorderings)",
+                "priority stack order (red: reorderings)",
                 "stack position (0 = highest)",
                 YAxis::Rank,
                 &|r, p| {
@@ -616,13 +622,17 @@ mod tests {
     }
 
     #[test]
-    fn log_values_floor_zeros_ten_decades_below_the_peak() {
+    fn log_values_raise_zeros_to_half_the_smallest_percentile() {
         let mut lines = vec![Line::new("x", BLACK, &[0.0, 1.0, 2.0], &[1e-2, 0.0, 1e-5])];
         log_values(&mut lines);
         let y: Vec<f64> = lines[0].segments[0].iter().map(|p| p.1).collect();
         assert!((y[0] + 2.0).abs() < 1e-12);
-        assert!((y[1] + 12.0).abs() < 1e-12);
+        assert!((y[1] - (0.5e-5f64).log10()).abs() < 1e-12);
         assert!((y[2] + 5.0).abs() < 1e-12);
+        // Never more than ten decades below the peak.
+        let mut lines = vec![Line::new("x", BLACK, &[0.0, 1.0], &[1.0, 1e-15])];
+        log_values(&mut lines);
+        assert!((lines[0].segments[0][1].1 + 10.0).abs() < 1e-12);
     }
 
     #[test]

@@ -33,10 +33,33 @@ pub struct SolverComparison {
     pub same_state_undamped_rel: Option<f64>,
     /// Ticks compared in the same-state check.
     pub same_state_ticks: u64,
+    /// Damped same-state differences: median and 99th percentile over all ticks, rad/s.
+    pub same_state_damped_median: Option<f64>,
+    pub same_state_damped_p99: Option<f64>,
+    /// Undamped: ticks whose undamped command exceeds the ill-conditioning bound.
+    pub ill_conditioned_ticks: u64,
+    /// Undamped, over all ticks: the largest relative difference, how many ticks exceed
+    /// [`TOLERANCE_SAME_STATE`] and the smallest undamped max|qdot| among them.
+    pub undamped_max_rel_all: Option<f64>,
+    pub undamped_ticks_over_tolerance: u64,
+    pub undamped_over_tolerance_min_rate: f64,
+}
+
+/// The q-th quantile (0..=1) of sorted values, nearest rank.
+pub fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let i = ((sorted.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
+    Some(sorted[i])
 }
 
 pub fn solver_comparison(runs: &[RunResult]) -> SolverComparison {
-    let mut c = SolverComparison::default();
+    let mut c = SolverComparison {
+        undamped_over_tolerance_min_rate: f64::INFINITY,
+        ..SolverComparison::default()
+    };
+    let mut damped = Vec::new();
     for tpm in runs.iter().filter(|r| r.solver == SolverKind::Tpm) {
         let key = format!("{}-{}", tpm.scene, policy_name(tpm.policy));
         if let Some(ss) = runs.iter().find(|r| {
@@ -56,8 +79,18 @@ pub fn solver_comparison(runs: &[RunResult]) -> SolverComparison {
             c.same_state_undamped_abs = max(c.same_state_undamped_abs, s.undamped_max_abs);
             c.same_state_undamped_rel = max(c.same_state_undamped_rel, s.undamped_max_rel);
             c.same_state_ticks += s.ticks;
+            c.ill_conditioned_ticks += s.ill_conditioned_ticks;
+            c.undamped_max_rel_all = max(c.undamped_max_rel_all, s.undamped_max_rel_all);
+            c.undamped_ticks_over_tolerance += s.undamped_ticks_over_tolerance;
+            c.undamped_over_tolerance_min_rate = c
+                .undamped_over_tolerance_min_rate
+                .min(s.undamped_over_tolerance_min_rate);
+            damped.extend_from_slice(&s.damped);
         }
     }
+    damped.sort_by(f64::total_cmp);
+    c.same_state_damped_median = quantile(&damped, 0.5);
+    c.same_state_damped_p99 = quantile(&damped, 0.99);
     c
 }
 
@@ -457,22 +490,40 @@ pub fn results_markdown(
         s,
         "- Same state, scenes' damping (at every tick of every TPM run, Siciliano–Slotine \
          solves the identical stack; solver outputs compared, {} ticks): largest difference {} \
-         rad/s, {} the tolerance {:.0e} rad/s. Damping acts on different matrices in the two \
-         algorithms (TPM: the pivot blocks R_kk; Siciliano–Slotine: the projected tasks \
-         A_k P_(k-1)), so the damped solutions are not equal by construction.",
+         rad/s (median {}, 99th percentile {}), {} the tolerance {:.0e} rad/s. Damping acts on \
+         different matrices in the two algorithms (TPM: the pivot blocks R_kk; \
+         Siciliano–Slotine: the projected tasks A_k P_(k-1), whose damped pseudo-inverse also \
+         makes P_k no longer a projector), so the damped solutions differ by construction.",
         comparison.same_state_ticks,
         number(comparison.same_state_damped),
+        number(comparison.same_state_damped_median),
+        number(comparison.same_state_damped_p99),
         within(comparison.same_state_damped, TOLERANCE_CLOSED_LOOP),
         TOLERANCE_CLOSED_LOOP
     );
     let _ = writeln!(
         s,
-        "- Same state, undamped (exact pseudo-inverses, the same method): largest difference {} \
-         rad/s, relative {} (difference / max(1, max|q̇_tpm|)), {} the tolerance {:.0e}.",
+        "- Same state, undamped (exact pseudo-inverses: the same method, two algorithms): \
+         relative difference max|Δq̇| / max(1, max|q̇_tpm|) at most {} over all ticks; {} \
+         ticks exceed the tolerance {:.0e}{}. Over the ticks whose undamped command stays within \
+         {:.0e} rad/s ({} left out): largest difference {} rad/s, relative {}, {} the \
+         tolerance.",
+        number(comparison.undamped_max_rel_all),
+        comparison.undamped_ticks_over_tolerance,
+        TOLERANCE_SAME_STATE,
+        if comparison.undamped_ticks_over_tolerance > 0 {
+            format!(
+                ", all with an undamped command of at least {:.3e} rad/s (near-singular stacks)",
+                comparison.undamped_over_tolerance_min_rate
+            )
+        } else {
+            String::new()
+        },
+        super::trace::ILL_CONDITIONED_RATE,
+        comparison.ill_conditioned_ticks,
         number(comparison.same_state_undamped_abs),
         number(comparison.same_state_undamped_rel),
         within(comparison.same_state_undamped_rel, TOLERANCE_SAME_STATE),
-        TOLERANCE_SAME_STATE
     );
 
     let _ = writeln!(s, "\n## Findings of §4 (TPM runs)\n");

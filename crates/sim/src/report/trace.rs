@@ -1,5 +1,6 @@
 //! What the report keeps of a run, tick by tick, and the same-state solver check.
 
+use super::results::TOLERANCE_SAME_STATE;
 use crate::obstacles::ObstacleSet;
 use crate::record::TickFrame;
 use control::{Controller, TaskKind};
@@ -147,16 +148,47 @@ pub struct Shadow {
 }
 
 /// Results of [`Shadow`], rad/s.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct ShadowStats {
     pub ticks: u64,
     /// max |qdot_tpm - qdot_ss| with the scene's damping.
     pub damped_max_abs: f64,
-    /// The same without damping (exact pseudo-inverses).
+    /// That difference at every tick.
+    pub damped: Vec<f64>,
+    /// Undamped (exact pseudo-inverses), over the ticks whose undamped command stays within
+    /// [`ILL_CONDITIONED_RATE`]: max |qdot_tpm - qdot_ss|, and the same divided by
+    /// max(1, max|qdot_tpm|).
     pub undamped_max_abs: f64,
-    /// max over ticks of max|qdot_tpm - qdot_ss| / max(1, max|qdot_tpm|), undamped.
     pub undamped_max_rel: f64,
+    /// Ticks whose undamped command exceeds [`ILL_CONDITIONED_RATE`] (near-singular stacks).
+    pub ill_conditioned_ticks: u64,
+    /// The relative difference over all ticks.
+    pub undamped_max_rel_all: f64,
+    /// Ticks whose relative difference exceeds [`TOLERANCE_SAME_STATE`], and the smallest
+    /// undamped max|qdot_tpm| among them.
+    pub undamped_ticks_over_tolerance: u64,
+    pub undamped_over_tolerance_min_rate: f64,
 }
+
+impl Default for ShadowStats {
+    fn default() -> Self {
+        ShadowStats {
+            ticks: 0,
+            damped_max_abs: 0.0,
+            damped: Vec::new(),
+            undamped_max_abs: 0.0,
+            undamped_max_rel: 0.0,
+            ill_conditioned_ticks: 0,
+            undamped_max_rel_all: 0.0,
+            undamped_ticks_over_tolerance: 0,
+            undamped_over_tolerance_min_rate: f64::INFINITY,
+        }
+    }
+}
+
+/// rad/s: an undamped command above this marks a near-singular stack (the arm's limits are
+/// 2-4 rad/s).
+pub const ILL_CONDITIONED_RATE: f64 = 1e3;
 
 impl Shadow {
     /// From a controller of the run (its configuration and path) and the scene's obstacles.
@@ -204,10 +236,23 @@ impl Shadow {
             let diff = (a - b).amax();
             let diff = if diff.is_nan() { f64::INFINITY } else { diff };
             if undamped {
-                s.undamped_max_abs = s.undamped_max_abs.max(diff);
-                s.undamped_max_rel = s.undamped_max_rel.max(diff / a.amax().max(1.0));
+                let size = a.amax();
+                let rel = diff / size.max(1.0);
+                s.undamped_max_rel_all = s.undamped_max_rel_all.max(rel);
+                if rel > TOLERANCE_SAME_STATE {
+                    s.undamped_ticks_over_tolerance += 1;
+                    s.undamped_over_tolerance_min_rate =
+                        s.undamped_over_tolerance_min_rate.min(size);
+                }
+                if size.is_finite() && size <= ILL_CONDITIONED_RATE {
+                    s.undamped_max_abs = s.undamped_max_abs.max(diff);
+                    s.undamped_max_rel = s.undamped_max_rel.max(rel);
+                } else {
+                    s.ill_conditioned_ticks += 1;
+                }
             } else {
                 s.damped_max_abs = s.damped_max_abs.max(diff);
+                s.damped.push(diff);
             }
         }
         Ok(())
