@@ -1,6 +1,7 @@
 //! Cost of recording one tick (`Recorder::log_tick`, amortised over chunk compression and
-//! writes), next to the cost of the controller step it records; and the log size per
-//! simulated second at dt = 1 ms.
+//! writes): on the caller's thread with the writer thread (the default) and without it (the
+//! whole CPU cost); next to the controller step it records; and the log size per simulated
+//! second at dt = 1 ms.
 //!
 //!     cargo bench -p sim --bench record
 
@@ -136,23 +137,28 @@ fn record_seconds(f: &mut Fixture, seconds: f64, options: &RecordOptions) -> u64
 fn bench(c: &mut Criterion) {
     let mut f = fixture();
     let variants = [
-        ("zstd1_inline", RecordOptions::default()),
+        // The default: zstd level 1, written and compressed on the recorder's thread.
+        ("zstd1_background", RecordOptions::default()),
+        // Everything on the caller's thread: the whole CPU cost of recording.
+        (
+            "zstd1_inline",
+            RecordOptions {
+                background: false,
+                ..Default::default()
+            },
+        ),
         (
             "zstd3_inline",
             RecordOptions {
+                background: false,
                 compression_level: 3,
                 ..Default::default()
             },
         ),
-        (
-            "zstd1_worker",
-            RecordOptions {
-                compression_threads: 1,
-                ..Default::default()
-            },
-        ),
     ];
-    for (name, options) in &variants {
+    // TPM_BENCH_NO_SIZE=1 skips the size runs (e.g. under callgrind, to count only the ticks).
+    let sizes = std::env::var_os("TPM_BENCH_NO_SIZE").is_none();
+    for (name, options) in variants.iter().filter(|_| sizes) {
         // The static part (URDF, scene, shells) is about 60 kB; 9 s of run on top of it.
         let full = record_seconds(&mut fixture(), 9.0, options);
         let base = record_seconds(&mut fixture(), 0.0, options);
@@ -170,6 +176,7 @@ fn bench(c: &mut Criterion) {
     let poses: Vec<Isometry3<f64>> = (0..f.specs.len()).map(|i| f.set.pose(i)).collect();
     let qdot = vec![0.01; 7];
     let mut group = c.benchmark_group("record");
+    // log_tick alone: with the writer thread it is bounded by the thread's throughput here.
     for (name, options) in &variants {
         let path = out(name);
         let mut rec = recorder(&f, &path, options);
@@ -192,15 +199,41 @@ fn bench(c: &mut Criterion) {
         rec.finish().unwrap();
         std::fs::remove_file(path).ok();
     }
-    // The tick being recorded, for the ratio (physics comes on top: benches/physics.rs).
+    // A tick as the run loop does it (controller step, then record); the difference with
+    // the step alone is what recording adds to a tick (physics comes on top of both:
+    // benches/physics.rs).
     let mut t = 0.0;
-    group.bench_function("controller_step", |b| {
+    group.bench_function("tick/controller_step", |b| {
         b.iter(|| {
             t += DT;
             let r = f.controller.step(t, black_box(&q), &f.set).unwrap();
             q[6] += 1e-9 * r.qdot_cmd[0];
         })
     });
+    for (name, options) in &variants[..2] {
+        let path = out(name);
+        let mut rec = recorder(&f, &path, options);
+        let mut t = 0.0;
+        group.bench_function(format!("tick/controller_step+log_tick/{name}"), |b| {
+            b.iter(|| {
+                t += DT;
+                f.controller.step(t, black_box(&q), &f.set).unwrap();
+                rec.log_tick(&TickFrame {
+                    t,
+                    q: &q,
+                    qdot_measured: &qdot,
+                    qdot_applied: &qdot,
+                    kinematics: f.controller.kinematics(),
+                    obstacle_poses: &poses,
+                    record: f.controller.record(),
+                })
+                .unwrap();
+                q[6] += 1e-9 * f.controller.record().qdot_cmd[0];
+            })
+        });
+        rec.finish().unwrap();
+        std::fs::remove_file(path).ok();
+    }
     group.finish();
 }
 

@@ -4,7 +4,9 @@
 //! `foxglove.JointStates`) carry the geometry and the joints; the controller's introspection
 //! goes in the project's own protobuf messages ([`messages`]). The file is written with the
 //! `mcap` crate (zstd chunks of about 1 MiB, message and chunk indexes, statistics), streamed
-//! to disk: memory does not grow with the run's length.
+//! to disk: memory does not grow with the run's length. By default `log_tick` only encodes the
+//! tick; a writer thread of the recorder's own compresses and writes batches of ticks
+//! ([`RecordOptions::background`]), through a bounded queue of recycled buffers.
 //!
 //! Clock: a message at simulation time t has log time = publish time =
 //! `start_offset_ns + round(t * 1e9)`, and its `timestamp` fields hold the same instant (the 3D
@@ -35,6 +37,8 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, mpsc};
 
 /// Everything that does not change during a run, written once at t = 0.
 pub struct RecordingSetup<'a> {
@@ -78,6 +82,9 @@ pub struct RecordOptions {
     /// zstd worker threads; 0 compresses on the caller's thread. Part of the output's
     /// determinism: the same value gives the same bytes.
     pub compression_threads: u32,
+    /// Write and compress on a thread of the recorder's own, so `log_tick` only encodes. The
+    /// bytes written are the same either way.
+    pub background: bool,
 }
 
 impl Default for RecordOptions {
@@ -86,6 +93,7 @@ impl Default for RecordOptions {
             chunk_size: 1024 * 1024,
             compression_level: 1,
             compression_threads: 0,
+            background: true,
         }
     }
 }
@@ -140,6 +148,11 @@ pub enum RecordError {
     },
     #[error("{path}: closing the log: {source}")]
     Close {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: cannot start the writer thread: {source}")]
+    Thread {
         path: PathBuf,
         source: std::io::Error,
     },
@@ -215,7 +228,7 @@ impl Out {
         }
     }
 
-    fn log<T: Encode>(
+    fn log<T: prost::Message>(
         &mut self,
         channel: u16,
         topic: &'static str,
@@ -223,7 +236,7 @@ impl Out {
         log_time: u64,
     ) -> Result<(), RecordError> {
         self.buf.clear();
-        msg.encode(&mut self.buf).map_err(|e| RecordError::Encode {
+        prost::Message::encode(msg, &mut self.buf).map_err(|e| RecordError::Encode {
             path: self.path.clone(),
             topic,
             message: e.to_string(),
@@ -246,6 +259,30 @@ impl Out {
         Ok(())
     }
 
+    /// Writes a tick's messages in order, numbering each channel's messages from 1.
+    fn write_batch(&mut self, batch: &Batch) -> Result<(), RecordError> {
+        let mut start = 0;
+        for &(channel, log_time, end) in &batch.messages {
+            let sequence = self.sequence.get_mut(&channel).expect("channel added");
+            let header = MessageHeader {
+                channel_id: channel,
+                sequence: *sequence,
+                log_time,
+                publish_time: log_time,
+            };
+            *sequence = sequence.wrapping_add(1);
+            self.writer
+                .write_to_known_channel(&header, &batch.data[start..end])
+                .map_err(|source| RecordError::Write {
+                    path: self.path.clone(),
+                    source,
+                })?;
+            self.messages += 1;
+            start = end;
+        }
+        Ok(())
+    }
+
     fn metadata(
         &mut self,
         name: &str,
@@ -257,6 +294,98 @@ impl Out {
                 metadata,
             })
             .map_err(|source| self.write_error(source))
+    }
+}
+
+/// Encoded messages of one or more ticks, back to back: (channel, log time, end offset in `data`).
+struct Batch {
+    data: Vec<u8>,
+    messages: Vec<(u16, u64, usize)>,
+}
+
+impl Batch {
+    fn new() -> Batch {
+        Batch {
+            data: Vec::with_capacity(1 << 16),
+            messages: Vec::with_capacity(BATCH_TICKS * PER_TICK_TOPICS),
+        }
+    }
+
+    fn clear(&mut self) {
+        self.data.clear();
+        self.messages.clear();
+    }
+
+    fn push<T: prost::Message>(&mut self, channel: u16, log_time: u64, msg: &T) {
+        msg.encode(&mut self.data)
+            .expect("a Vec grows to any protobuf message");
+        self.messages.push((channel, log_time, self.data.len()));
+    }
+}
+
+/// Messages logged per tick.
+const PER_TICK_TOPICS: usize = 7;
+/// Ticks handed to the writer thread at once (one wake-up per batch, not per tick).
+const BATCH_TICKS: usize = 16;
+/// Batches queued for the writer thread before `log_tick` waits for it.
+const QUEUE_BATCHES: usize = 8;
+
+/// Where encoded ticks go: written on the caller's thread, or handed to a writer thread
+/// through a bounded queue (the batches are recycled: memory stays bounded).
+enum Sink {
+    Inline(Box<Out>),
+    Background {
+        full: mpsc::SyncSender<Batch>,
+        free: mpsc::Receiver<Batch>,
+        thread: std::thread::JoinHandle<(Out, Result<(), RecordError>)>,
+        failed: Arc<AtomicBool>,
+    },
+}
+
+impl Sink {
+    fn spawn(mut out: Out) -> Result<Sink, RecordError> {
+        let path = out.path.clone();
+        let (full, full_rx) = mpsc::sync_channel::<Batch>(QUEUE_BATCHES);
+        let (free_tx, free) = mpsc::sync_channel::<Batch>(QUEUE_BATCHES + 2);
+        let failed = Arc::new(AtomicBool::new(false));
+        let flag = failed.clone();
+        let thread = std::thread::Builder::new()
+            .name("mcap-writer".into())
+            .spawn(move || {
+                let mut result = Ok(());
+                for batch in full_rx {
+                    if result.is_ok() {
+                        result = out.write_batch(&batch);
+                        flag.store(result.is_err(), Ordering::Release);
+                    }
+                    // The receiver may be gone (recorder finishing); the batch is then freed.
+                    let _ = free_tx.try_send(batch);
+                }
+                (out, result)
+            });
+        // On failure the closure, and with it the writer, is dropped: the file is finished.
+        let thread = thread.map_err(|source| RecordError::Thread { path, source })?;
+        Ok(Sink::Background {
+            full,
+            free,
+            thread,
+            failed,
+        })
+    }
+
+    /// Stops the writer thread (if any) once it has written everything queued.
+    fn into_out(self) -> Result<Out, RecordError> {
+        match self {
+            Sink::Inline(out) => Ok(*out),
+            Sink::Background {
+                full, free, thread, ..
+            } => {
+                drop(full);
+                drop(free);
+                let (out, result) = thread.join().expect("the MCAP writer thread panicked");
+                result.map(|()| out)
+            }
+        }
     }
 }
 
@@ -286,7 +415,9 @@ struct Messages {
 /// Writes one run to an MCAP file. Dropping it without [`Recorder::finish`] still closes the
 /// file (the `mcap` writer finishes on drop), without the `run_end` metadata.
 pub struct Recorder {
-    out: Out,
+    /// `None` only while finishing.
+    sink: Option<Sink>,
+    batch: Batch,
     channels: Channels,
     msgs: Messages,
     frames: Vec<FrameId>,
@@ -355,6 +486,14 @@ fn finite(x: f64) -> Option<f64> {
 }
 
 /// Overwrites `dst` with `src`, reusing its storage.
+fn set_str(dst: &mut String, src: &str) {
+    if dst != src {
+        dst.clear();
+        dst.push_str(src);
+    }
+}
+
+/// Overwrites `dst` with `src`, reusing their storage.
 fn set_strings<'s>(dst: &mut Vec<String>, src: impl Iterator<Item = &'s str>) {
     let mut n = 0;
     for s in src {
@@ -525,8 +664,14 @@ impl Recorder {
             },
         };
 
+        let sink = if options.background {
+            Sink::spawn(out)?
+        } else {
+            Sink::Inline(Box::new(out))
+        };
         Ok(Recorder {
-            out,
+            sink: Some(sink),
+            batch: Batch::new(),
             channels,
             msgs,
             frames,
@@ -579,7 +724,7 @@ impl Recorder {
         for (tf, pose) in obstacles.iter_mut().zip(tick.obstacle_poses) {
             set_transform(tf, stamp, pose);
         }
-        self.out.log(ch.tf, TOPIC_TF, &m.tf, ns)?;
+        self.batch.push(ch.tf, ns, &m.tf);
 
         m.joint_states.timestamp = Some(stamp);
         for ((j, &q), &v) in m
@@ -592,11 +737,10 @@ impl Recorder {
             j.position = Some(q);
             j.velocity = Some(v);
         }
-        self.out
-            .log(ch.joint_states, TOPIC_JOINT_STATES, &m.joint_states, ns)?;
+        self.batch.push(ch.joint_states, ns, &m.joint_states);
 
         let c = &mut m.command;
-        c.timestamp = stamp;
+        c.timestamp = Some(stamp);
         c.commanded.clear();
         c.commanded.extend(rec.qdot_cmd.iter());
         c.solver.clear();
@@ -606,35 +750,35 @@ impl Recorder {
         c.velocity_scale = rec.velocity_scale;
         c.position_limited.clear();
         c.position_limited.extend_from_slice(&rec.position_limited);
-        self.out.log(ch.command, TOPIC_COMMAND, c, ns)?;
+        self.batch.push(ch.command, ns, c);
 
         let tasks = &mut m.tasks;
-        tasks.timestamp = stamp;
+        tasks.timestamp = Some(stamp);
         tasks.tasks.resize_with(rec.tasks.len(), Task::default);
         for (dst, src) in tasks.tasks.iter_mut().zip(&rec.tasks) {
             if dst.name != src.name {
                 dst.name.clone_from(&src.name);
             }
-            dst.kind = src.kind.into();
+            set_str(&mut dst.kind, messages::task_kind_name(src.kind));
             dst.dims = src.dims as u32;
             dst.in_stack = src.in_stack;
             dst.rank = src.rank.map_or(-1, |r| r as i32);
-            dst.region = src.region.into();
+            set_str(&mut dst.region, messages::region_name(src.region));
             dst.cost = finite(src.cost);
             dst.error = src.error;
             dst.residual = src.residual;
-            dst.state = src.state.into();
+            set_str(&mut dst.state, messages::state_name(src.state));
         }
-        tasks.ee_position = rec.ee_position.into();
-        tasks.ee_desired = rec.ee_desired.into();
+        tasks.ee_position = Some(rec.ee_position.into());
+        tasks.ee_desired = Some(rec.ee_desired.into());
         tasks.ee_error = (rec.ee_desired - rec.ee_position).norm();
-        tasks.ee_desired_velocity = rec.ee_desired_velocity.into();
-        tasks.ee_repulsion = rec.ee_repulsion.into();
+        tasks.ee_desired_velocity = Some(rec.ee_desired_velocity.into());
+        tasks.ee_repulsion = Some(rec.ee_repulsion.into());
         tasks.elevation = rec.elevation;
-        self.out.log(ch.tasks, TOPIC_TASKS, tasks, ns)?;
+        self.batch.push(ch.tasks, ns, tasks);
 
         let d = &mut m.distances;
-        d.timestamp = stamp;
+        d.timestamp = Some(stamp);
         d.points
             .resize_with(rec.points.len(), ControlPoint::default);
         let mut min_distance: Option<f64> = None;
@@ -642,30 +786,28 @@ impl Recorder {
             if dst.name != src.name {
                 dst.name.clone_from(&src.name);
             }
-            dst.position = src.position.into();
+            dst.position = Some(src.position.into());
             dst.distance = finite(src.distance);
             if let Some(x) = dst.distance {
                 min_distance = Some(min_distance.map_or(x, |m: f64| m.min(x)));
             }
             let nearest = src.nearest.filter(|&i| i < self.obstacle_names.len());
             let name = nearest.map_or("", |i| self.obstacle_names[i].as_str());
-            if dst.nearest != name {
-                dst.nearest.clear();
-                dst.nearest.push_str(name);
-            }
+            set_str(&mut dst.nearest, name);
             dst.nearest_index = nearest.map_or(-1, |i| i as i32);
-            dst.closest = if nearest.is_some() && src.closest.iter().all(|x| x.is_finite()) {
-                src.closest.into()
+            let closest = if nearest.is_some() && src.closest.iter().all(|x| x.is_finite()) {
+                src.closest
             } else {
-                src.position.into()
+                src.position
             };
-            dst.region = src.region.into();
+            dst.closest = Some(closest.into());
+            set_str(&mut dst.region, messages::region_name(src.region));
         }
         d.min_distance = min_distance;
-        self.out.log(ch.distances, TOPIC_DISTANCES, d, ns)?;
+        self.batch.push(ch.distances, ns, d);
 
         let p = &mut m.priority;
-        p.timestamp = stamp;
+        p.timestamp = Some(stamp);
         set_strings(&mut p.order, rec.order_names());
         p.order_text.clear();
         for (k, name) in rec.order_names().enumerate() {
@@ -681,7 +823,7 @@ impl Recorder {
             if dst.name != task.name {
                 dst.name.clone_from(&task.name);
             }
-            dst.state = task.state.into();
+            set_str(&mut dst.state, messages::state_name(task.state));
             dst.dims = task.dims as u32;
         }
         match rec.f() {
@@ -701,7 +843,7 @@ impl Recorder {
                 std::iter::repeat_n(task.name.as_str(), task.dims)
             }),
         );
-        self.out.log(ch.priority, TOPIC_PRIORITY, p, ns)?;
+        self.batch.push(ch.priority, ns, p);
 
         let desired: &mut SceneEntity = &mut m.desired.entities[0];
         desired.timestamp = Some(stamp);
@@ -710,10 +852,52 @@ impl Recorder {
             rec.ee_desired.y,
             rec.ee_desired.z,
         )));
-        self.out.log(ch.desired, TOPIC_DESIRED, &m.desired, ns)?;
+        self.batch.push(ch.desired, ns, &m.desired);
 
+        self.submit(false)?;
         self.ticks += 1;
         Ok(())
+    }
+
+    /// Writes the current batch; or, once it holds [`BATCH_TICKS`] ticks (or when `flush`),
+    /// queues it for the writer thread, waiting while the queue is full. A write error of the
+    /// thread is returned by a later tick.
+    fn submit(&mut self, flush: bool) -> Result<(), RecordError> {
+        let failed = match self.sink.as_mut().expect("not finishing") {
+            Sink::Inline(out) => {
+                let result = out.write_batch(&self.batch);
+                self.batch.clear();
+                return result;
+            }
+            Sink::Background {
+                full, free, failed, ..
+            } => {
+                if !failed.load(Ordering::Acquire) {
+                    let len = self.batch.messages.len();
+                    if len == 0 || (!flush && len < BATCH_TICKS * PER_TICK_TOPICS) {
+                        return Ok(());
+                    }
+                    let mut next = free.try_recv().unwrap_or_else(|_| Batch::new());
+                    next.clear();
+                    let batch = std::mem::replace(&mut self.batch, next);
+                    if full.send(batch).is_ok() {
+                        return Ok(());
+                    }
+                }
+                true
+            }
+        };
+        debug_assert!(failed);
+        // The thread stopped on an error: collect it and carry on inline (every further write
+        // reports the writer's failure).
+        let out = self.sink.take().expect("not finishing").into_out();
+        match out {
+            Ok(out) => {
+                self.sink = Some(Sink::Inline(Box::new(out)));
+                Ok(())
+            }
+            Err(e) => Err(e),
+        }
     }
 
     /// Ticks logged so far.
@@ -737,20 +921,15 @@ impl Recorder {
         if let RunEnd::Failed(message) = &end {
             meta.insert("error".to_string(), message.clone());
         }
-        self.out.metadata("run_end", meta)?;
-        let summary = self
-            .out
+        self.submit(true)?;
+        let mut out = self.sink.take().expect("not finishing").into_out()?;
+        out.metadata("run_end", meta)?;
+        let summary = out
             .writer
             .finish()
-            .map_err(|source| self.out.write_error(source))?;
+            .map_err(|source| out.write_error(source))?;
         let chunks = summary.stats.map_or(0, |s| s.chunk_count);
-        let Recorder {
-            out,
-            ticks,
-            skipped_meshes,
-            ..
-        } = self;
-        let path = out.path;
+        let path = out.path.clone();
         let close_error = |source| RecordError::Close {
             path: path.clone(),
             source,
@@ -764,11 +943,24 @@ impl Recorder {
         let bytes = file.metadata().map_err(close_error)?.len();
         Ok(RecordStats {
             messages: out.messages,
-            ticks,
+            ticks: self.ticks,
             bytes,
             chunks,
             t_end,
-            skipped_meshes,
+            skipped_meshes: self.skipped_meshes,
         })
+    }
+}
+
+/// Without [`Recorder::finish`] (an early return, a panic): wait for the writer thread, then
+/// the `mcap` writer finishes the file as it drops.
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if self.sink.is_some() {
+            let _ = self.submit(true);
+        }
+        if let Some(sink) = self.sink.take() {
+            let _ = sink.into_out();
+        }
     }
 }

@@ -13,7 +13,7 @@ use kinematics::{Chain, KinematicsData, Robot, forward_kinematics};
 use nalgebra::{Isometry3, Point3, Vector3};
 use prost::Message as _;
 use sim::obstacles::{Motion, ObstacleSet, ObstacleShape, ObstacleSpec};
-use sim::{RecordError, RecordStats, Recorder, RecordingSetup, RunEnd, TickFrame};
+use sim::{RecordError, RecordOptions, RecordStats, Recorder, RecordingSetup, RunEnd, TickFrame};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
@@ -89,6 +89,10 @@ struct Run {
 }
 
 fn record_run(path: &Path, end: RunEnd) -> Run {
+    record_run_with(path, end, &RecordOptions::default())
+}
+
+fn record_run_with(path: &Path, end: RunEnd, options: &RecordOptions) -> Run {
     let urdf_text = std::fs::read_to_string(urdf_path()).unwrap();
     let robot: Robot = kinematics::parse_urdf(&urdf_text).unwrap();
     let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
@@ -133,7 +137,7 @@ fn record_run(path: &Path, end: RunEnd) -> Run {
         metadata: &metadata,
         start_offset_ns: OFFSET_NS,
     };
-    let mut recorder = Recorder::create(path, &setup).unwrap();
+    let mut recorder = Recorder::create_with(path, &setup, options).unwrap();
     let mut run = Run {
         stats: RecordStats {
             messages: 0,
@@ -590,6 +594,7 @@ fn control_topics_hold_the_tick_records() {
             assert_eq!(m.f64("error"), t.error);
             assert_eq!(m.f64("residual"), t.residual);
             assert_eq!(m.opt_f64("cost"), t.cost.is_finite().then_some(t.cost));
+            assert_eq!(m.string("region"), t.region.as_str());
         }
         let ee_err = (rec.ee_desired - rec.ee_position).norm();
         assert_eq!(tasks[k].1.f64("ee_error"), ee_err);
@@ -605,6 +610,7 @@ fn control_topics_hold_the_tick_records() {
             assert_eq!(m.opt_f64("distance"), Some(p.distance));
             let names = ["ball", "crate", "post"];
             assert_eq!(m.string("nearest"), names[p.nearest.unwrap()]);
+            assert_eq!(m.string("region"), p.region.as_str());
             // Recompute the distance from the logged points (a second route).
             let gap = (m.vec3("position") - m.vec3("closest")).norm();
             assert!((gap - p.distance.abs()).abs() < 1e-9);
@@ -686,6 +692,21 @@ fn two_identical_runs_give_byte_identical_files() {
     record_run(&b, RunEnd::Completed);
     let (a, b) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
     assert!(a == b, "the two recordings differ");
+}
+
+/// The writer thread changes where the bytes are written, not which.
+#[test]
+fn writing_on_the_callers_thread_gives_the_same_bytes_as_the_writer_thread() {
+    let (a, b) = (out_path("thread-a"), out_path("thread-b"));
+    let inline = RecordOptions {
+        background: false,
+        ..Default::default()
+    };
+    assert!(RecordOptions::default().background);
+    record_run_with(&a, RunEnd::Completed, &inline);
+    record_run(&b, RunEnd::Completed);
+    let (a, b) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    assert!(a == b, "inline and background recordings differ");
 }
 
 #[test]
@@ -825,4 +846,77 @@ fn the_python_validator_accepts_the_log_in_strict_mode() {
         "validator: {stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// A full disk (Linux's /dev/full refuses every write) surfaces as an error from `create`,
+/// `log_tick` or `finish`, with and without the writer thread; nothing panics.
+#[test]
+fn a_write_error_is_reported_not_lost() {
+    let dev_full = Path::new("/dev/full");
+    if !dev_full.exists() {
+        eprintln!("note: skipped: no /dev/full");
+        return;
+    }
+    let urdf_text = std::fs::read_to_string(urdf_path()).unwrap();
+    let robot = kinematics::parse_urdf(&urdf_text).unwrap();
+    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
+    let trajectory = Trajectory::Hold {
+        at: Point3::new(0.4, 0.0, 0.6),
+    };
+    let mut controller =
+        Controller::new(chain.clone(), ControllerConfig::default(), trajectory).unwrap();
+    let set = ObstacleSet::new(&[]);
+    let rec = controller.step(0.0, &Q0, &set).unwrap().clone();
+    let setup = RecordingSetup {
+        robot: &robot,
+        urdf_text: &urdf_text,
+        chain: &chain,
+        obstacles: &[],
+        path: &[],
+        critical: 0.1,
+        dangerous: 0.2,
+        scene_text: "",
+        metadata: &[],
+        start_offset_ns: OFFSET_NS,
+    };
+    for background in [false, true] {
+        let options = RecordOptions {
+            background,
+            ..Default::default()
+        };
+        let mut recorder = match Recorder::create_with(dev_full, &setup, &options) {
+            Ok(r) => r,
+            Err(e) => {
+                assert!(matches!(e, RecordError::Write { .. }), "{e}");
+                continue;
+            }
+        };
+        let zeros = [0.0; 7];
+        let mut error = None;
+        for k in 0..3000 {
+            let tick = TickFrame {
+                t: k as f64 * 1e-3,
+                q: &Q0,
+                qdot_measured: &zeros,
+                qdot_applied: &zeros,
+                kinematics: controller.kinematics(),
+                obstacle_poses: &[],
+                record: &rec,
+            };
+            if let Err(e) = recorder.log_tick(&tick) {
+                error = Some(e);
+                break;
+            }
+        }
+        let error = match error {
+            Some(e) => e,
+            None => recorder
+                .finish()
+                .expect_err("writing to /dev/full succeeded"),
+        };
+        assert!(
+            matches!(error, RecordError::Write { .. } | RecordError::Close { .. }),
+            "background = {background}: {error}"
+        );
+    }
 }

@@ -1,19 +1,26 @@
-//! The project's own per-tick messages, encoded as protobuf by `foxglove::Encode` (derived:
-//! the schema is a `FileDescriptorSet` stored in the MCAP file, so any protobuf reader decodes
-//! them). Field order is the wire order: append new fields at the end.
+//! The project's own per-tick messages, protobuf on the wire. Each struct derives both
+//! `prost::Message` (the encoder: one pass, packed repeated scalars, no temporary buffers) and
+//! `foxglove::Encode` (only for its schema: a `FileDescriptorSet` stored in the MCAP file, so
+//! any protobuf reader decodes the messages). `foxglove::Encode` numbers fields in declaration
+//! order, so every `tag` below equals the field's position; tests/record.rs decodes every
+//! message with the stored schema and compares it with what was recorded.
 //!
 //! Every message has a `timestamp` equal to its log time (the simulation clock plus the start
 //! offset). Quantities that can be infinite (the distance to an obstacle when there is none)
-//! are `optional` and absent then: Foxglove's JSON and plots reject NaN/Inf.
+//! are `optional` and absent then: Foxglove's plots and JSON reject NaN/Inf. Regions, task kinds
+//! and dependency states are strings, as `control` and `priority` spell them.
 
 use foxglove::Encode;
 use foxglove::schemas::Timestamp;
 
 /// A point or vector, world frame (m, m/s).
-#[derive(Encode, Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Encode, Clone, Copy, PartialEq, prost::Message)]
 pub struct Vec3 {
+    #[prost(double, tag = "1")]
     pub x: f64,
+    #[prost(double, tag = "2")]
     pub y: f64,
+    #[prost(double, tag = "3")]
     pub z: f64,
 }
 
@@ -33,182 +40,200 @@ impl From<nalgebra::Point3<f64>> for Vec3 {
     }
 }
 
-/// `control::Region`: critical below D, dangerous in [D, d), safe from d up.
-#[derive(Encode, Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Region {
-    #[default]
-    Safe,
-    Dangerous,
-    Critical,
+/// `control::Region` as text: "critical" below D, "dangerous" in [D, d), "safe" from d up.
+pub fn region_name(r: control::Region) -> &'static str {
+    r.as_str()
 }
 
-impl From<control::Region> for Region {
-    fn from(r: control::Region) -> Self {
-        match r {
-            control::Region::Critical => Region::Critical,
-            control::Region::Dangerous => Region::Dangerous,
-            control::Region::Safe => Region::Safe,
-        }
+pub fn task_kind_name(k: control::TaskKind) -> &'static str {
+    match k {
+        control::TaskKind::EndEffector => "end_effector",
+        control::TaskKind::Elevation => "elevation",
+        control::TaskKind::Collision => "collision",
     }
 }
 
-/// `control::TaskKind`.
-#[derive(Encode, Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum TaskKind {
-    #[default]
-    EndEffector,
-    Elevation,
-    Collision,
-}
-
-impl From<control::TaskKind> for TaskKind {
-    fn from(k: control::TaskKind) -> Self {
-        match k {
-            control::TaskKind::EndEffector => TaskKind::EndEffector,
-            control::TaskKind::Elevation => TaskKind::Elevation,
-            control::TaskKind::Collision => TaskKind::Collision,
-        }
-    }
-}
-
-/// `priority::TaskState`, plus `NotSolved` for a task outside the stack (or a solver that
+/// `priority::TaskState` as text; "not_solved" for a task outside the stack (or a solver that
 /// computes no states).
-#[derive(Encode, Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum DependencyState {
-    #[default]
-    NotSolved,
-    Independent,
-    Partial,
-    Dependent,
-}
-
-impl From<Option<priority::TaskState>> for DependencyState {
-    fn from(s: Option<priority::TaskState>) -> Self {
-        match s {
-            None => DependencyState::NotSolved,
-            Some(priority::TaskState::Independent) => DependencyState::Independent,
-            Some(priority::TaskState::Partial) => DependencyState::Partial,
-            Some(priority::TaskState::Dependent) => DependencyState::Dependent,
-        }
+pub fn state_name(s: Option<priority::TaskState>) -> &'static str {
+    match s {
+        None => "not_solved",
+        Some(priority::TaskState::Independent) => "independent",
+        Some(priority::TaskState::Partial) => "partial",
+        Some(priority::TaskState::Dependent) => "dependent",
     }
 }
 
 /// `/command`: the joint rates the controller asked for and what the arm received (rad/s).
-#[derive(Encode, Clone, Debug, Default, PartialEq)]
+#[derive(Encode, Clone, PartialEq, prost::Message)]
 pub struct JointCommand {
-    pub timestamp: Timestamp,
+    #[prost(message, optional, tag = "1")]
+    pub timestamp: Option<Timestamp>,
+    #[prost(string, repeated, tag = "2")]
     pub joint_names: Vec<String>,
     /// The controller's command, after its joint limits (`TickRecord::qdot_cmd`).
+    #[prost(double, repeated, tag = "3")]
     pub commanded: Vec<f64>,
     /// The priority solver's output before any limit (`TickRecord::qdot_solver`).
+    #[prost(double, repeated, tag = "4")]
     pub solver: Vec<f64>,
     /// What the simulation applied to the joints.
+    #[prost(double, repeated, tag = "5")]
     pub applied: Vec<f64>,
     /// Factor (<= 1) the command was scaled by to meet the velocity limits.
+    #[prost(double, tag = "6")]
     pub velocity_scale: f64,
     /// Per joint: its rate was bounded to keep it inside its position limits.
+    #[prost(bool, repeated, tag = "7")]
     pub position_limited: Vec<bool>,
 }
 
 /// One task of the tick (`control::TaskRecord`).
-#[derive(Encode, Clone, Debug, Default, PartialEq)]
+#[derive(Encode, Clone, PartialEq, prost::Message)]
 pub struct Task {
+    #[prost(string, tag = "1")]
     pub name: String,
-    pub kind: TaskKind,
+    /// "end_effector", "elevation" or "collision".
+    #[prost(string, tag = "2")]
+    pub kind: String,
+    #[prost(uint32, tag = "3")]
     pub dims: u32,
+    #[prost(bool, tag = "4")]
     pub in_stack: bool,
     /// Position in the stack, 0 = highest priority; -1 when not in the stack.
+    #[prost(sint32, tag = "5")]
     pub rank: i32,
-    pub region: Region,
+    /// "critical", "dangerous" or "safe".
+    #[prost(string, tag = "6")]
+    pub region: String,
     /// §3.1 cost; absent when infinite (no obstacle).
+    #[prost(double, optional, tag = "7")]
     pub cost: Option<f64>,
     /// Task-space error (m for points, rad for the elevation).
+    #[prost(double, tag = "8")]
     pub error: f64,
     /// ||A_k q_dot - b_k|| for the command sent.
+    #[prost(double, tag = "9")]
     pub residual: f64,
-    pub state: DependencyState,
+    /// "independent", "partial", "dependent" or "not_solved".
+    #[prost(string, tag = "10")]
+    pub state: String,
 }
 
 /// `/control/tasks`: every task, in configuration order, and the end-effector quantities.
-#[derive(Encode, Clone, Debug, Default, PartialEq)]
+#[derive(Encode, Clone, PartialEq, prost::Message)]
 pub struct ControlTasks {
-    pub timestamp: Timestamp,
+    #[prost(message, optional, tag = "1")]
+    pub timestamp: Option<Timestamp>,
+    #[prost(message, repeated, tag = "2")]
     pub tasks: Vec<Task>,
-    pub ee_position: Vec3,
-    pub ee_desired: Vec3,
+    #[prost(message, optional, tag = "3")]
+    pub ee_position: Option<Vec3>,
+    #[prost(message, optional, tag = "4")]
+    pub ee_desired: Option<Vec3>,
     /// ||ee_desired - ee_position|| (m).
+    #[prost(double, tag = "5")]
     pub ee_error: f64,
-    pub ee_desired_velocity: Vec3,
+    #[prost(message, optional, tag = "6")]
+    pub ee_desired_velocity: Option<Vec3>,
     /// The repulsive feed-forward of eq. (5) (m/s).
-    pub ee_repulsion: Vec3,
+    #[prost(message, optional, tag = "7")]
+    pub ee_repulsion: Option<Vec3>,
     /// Elevation phi of the link axis (rad).
+    #[prost(double, tag = "8")]
     pub elevation: f64,
 }
 
 /// One watched point (`control::PointRecord`).
-#[derive(Encode, Clone, Debug, Default, PartialEq)]
+#[derive(Encode, Clone, PartialEq, prost::Message)]
 pub struct ControlPoint {
+    #[prost(string, tag = "1")]
     pub name: String,
-    pub position: Vec3,
+    #[prost(message, optional, tag = "2")]
+    pub position: Option<Vec3>,
     /// Signed distance to the nearest obstacle surface (m); absent when there is no obstacle.
+    #[prost(double, optional, tag = "3")]
     pub distance: Option<f64>,
     /// Name of the nearest obstacle, empty when there is none.
+    #[prost(string, tag = "4")]
     pub nearest: String,
     /// Index of the nearest obstacle in the scene, -1 when there is none.
+    #[prost(sint32, tag = "5")]
     pub nearest_index: i32,
     /// Closest point on that obstacle (the point itself when there is none).
-    pub closest: Vec3,
-    pub region: Region,
+    #[prost(message, optional, tag = "6")]
+    pub closest: Option<Vec3>,
+    /// "critical", "dangerous" or "safe".
+    #[prost(string, tag = "7")]
+    pub region: String,
 }
 
 /// `/control/distances`: the end-effector and each control point, with the thresholds.
-#[derive(Encode, Clone, Debug, Default, PartialEq)]
+#[derive(Encode, Clone, PartialEq, prost::Message)]
 pub struct ControlDistances {
-    pub timestamp: Timestamp,
+    #[prost(message, optional, tag = "1")]
+    pub timestamp: Option<Timestamp>,
     /// D (m), repeated every tick so plots can draw it as a reference line.
+    #[prost(double, tag = "2")]
     pub critical: f64,
     /// d (m).
+    #[prost(double, tag = "3")]
     pub dangerous: f64,
+    /// The end-effector first, then the control points.
+    #[prost(message, repeated, tag = "4")]
     pub points: Vec<ControlPoint>,
-    /// The smallest distance over the control points (the end-effector excluded); absent with
-    /// no obstacle.
+    /// The smallest distance over all points; absent with no obstacle.
+    #[prost(double, optional, tag = "5")]
     pub min_distance: Option<f64>,
 }
 
 /// A row of F.
-#[derive(Encode, Clone, Debug, Default, PartialEq)]
+#[derive(Encode, Clone, PartialEq, prost::Message)]
 pub struct MatrixRow {
+    #[prost(double, repeated, tag = "1")]
     pub values: Vec<f64>,
 }
 
 /// A task's dependency state in the stack.
-#[derive(Encode, Clone, Debug, Default, PartialEq)]
+#[derive(Encode, Clone, PartialEq, prost::Message)]
 pub struct StackEntry {
+    #[prost(string, tag = "1")]
     pub name: String,
-    pub state: DependencyState,
+    /// "independent", "partial", "dependent" or "not_solved".
+    #[prost(string, tag = "2")]
+    pub state: String,
     /// Rows of the task.
+    #[prost(uint32, tag = "3")]
     pub dims: u32,
 }
 
 /// `/control/priority`: the stack order, F and the dependency states.
-#[derive(Encode, Clone, Debug, Default, PartialEq)]
+#[derive(Encode, Clone, PartialEq, prost::Message)]
 pub struct ControlPriority {
-    pub timestamp: Timestamp,
+    #[prost(message, optional, tag = "1")]
+    pub timestamp: Option<Timestamp>,
     /// Task names in stack order, highest priority first.
+    #[prost(string, repeated, tag = "2")]
     pub order: Vec<String>,
     /// The same joined with " > " (one string per order, for the State Transitions panel).
+    #[prost(string, tag = "3")]
     pub order_text: String,
+    #[prost(bool, tag = "4")]
     pub order_changed: bool,
     /// The stack in order with each task's state.
+    #[prost(message, repeated, tag = "5")]
     pub stack: Vec<StackEntry>,
     /// F (m x m, rows and columns in stack order), as rows; empty when the solver has none.
+    #[prost(message, repeated, tag = "6")]
     pub f: Vec<MatrixRow>,
     /// For each row of F, the name of the task it belongs to.
+    #[prost(string, repeated, tag = "7")]
     pub row_tasks: Vec<String>,
 }
 
 /// `/robot_description`: the URDF text, as `std_msgs/String` has it.
-#[derive(Encode, Clone, Debug, Default, PartialEq)]
+#[derive(Encode, Clone, PartialEq, prost::Message)]
 pub struct RobotDescription {
+    #[prost(string, tag = "1")]
     pub data: String,
 }
