@@ -1,5 +1,6 @@
 //! The obstacle field and the joint-state reads allocate nothing; a physics step's allocations
-//! (Rapier's) are counted.
+//! are counted and printed: 8 per step, all inside Rapier (the multibody mass matrix,
+//! multibody.rs:1075–1083, and the staged island solver's buffers), none in `sim`.
 
 use control::ObstacleField;
 use kinematics::{Chain, load_urdf};
