@@ -79,12 +79,13 @@ impl Solution {
     /// the solver showed `sigma_min > sigma_threshold` by a Cholesky test instead (damping on,
     /// task well conditioned: no SVD needed, the state is `Independent`).
     pub fn singular_values(&self, k: usize) -> Option<&[f64]> {
-        self.sigma_known[k].then(|| &self.sigma[self.starts[k]..self.starts[k + 1]])
+        let known = *self.sigma_known.get(k)?;
+        known.then(|| &self.sigma[self.starts[k]..self.starts[k + 1]])
     }
     /// Task k's dependency coefficients: the `m_k x (rows above k)` block of F left of its
-    /// diagonal block (§1.3); `None` unless the solver was TPM.
+    /// diagonal block (§1.3); `None` unless the solver was TPM (or k is out of range).
     pub fn dependency(&self, k: usize) -> Option<DMatrixView<'_, f64>> {
-        let (s, e) = (self.starts[k], self.starts[k + 1]);
+        let (s, e) = (*self.starts.get(k)?, *self.starts.get(k + 1)?);
         self.has_f.then(|| self.f.view((s, 0), (e - s, s)))
     }
 }

@@ -202,6 +202,11 @@ fn damping_changes_nothing_where_every_pivot_is_above_the_threshold() {
     assert!(checked > 1000);
 }
 
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
 #[test]
 fn damped_tpm_and_ss_differ_on_dependent_stacks_and_the_figures_are_printed() {
     let mut rng = Rng::new(34);
@@ -211,9 +216,9 @@ fn damped_tpm_and_ss_differ_on_dependent_stacks_and_the_figures_are_printed() {
         Kind::CombinationOfHigher,
         Kind::OverfullWithDependent,
     ] {
-        let (mut sum_ts, mut max_ts, mut sum_tu, mut sum_su) = (0.0, 0.0_f64, 0.0, 0.0);
-        let count = 1000;
-        for _ in 0..count {
+        let (mut ts, mut tu, mut su, mut norm_t, mut norm_s) =
+            (vec![], vec![], vec![], vec![], vec![]);
+        for _ in 0..1000 {
             let (n, dims) = shape(&mut rng, kind);
             let (a, b) = matrices(&mut rng, kind, n, &dims);
             let stack = to_stack(&a, &b, &dims);
@@ -234,21 +239,29 @@ fn damped_tpm_and_ss_differ_on_dependent_stacks_and_the_figures_are_printed() {
                 .unwrap()
                 .x()
                 .clone_owned();
-            let ts = rel(t.as_slice(), s.as_slice());
-            sum_ts += ts;
-            max_ts = max_ts.max(ts);
-            sum_tu += rel(t.as_slice(), u.as_slice());
-            sum_su += rel(s.as_slice(), u.as_slice());
+            ts.push(rel(t.as_slice(), s.as_slice()));
+            tu.push(rel(t.as_slice(), u.as_slice()));
+            su.push(rel(s.as_slice(), u.as_slice()));
+            norm_t.push(t.norm() / u.norm());
+            norm_s.push(s.norm() / u.norm());
         }
-        let c = count as f64;
+        let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
         eprintln!(
-            "{kind:?} (default damping, {count} stacks): |x_tpm - x_ss|/|x_ss| mean {:.2e} max {:.2e}; vs undamped: tpm mean {:.2e}, ss mean {:.2e}",
-            sum_ts / c,
-            max_ts,
-            sum_tu / c,
-            sum_su / c
+            "{kind:?}, default damping, 1000 stacks: |x_tpm - x_ss|/|x_ss| median {:.1e} max {:.1e}; \
+             vs undamped x_u: |x_tpm - x_u|/|x_u| median {:.1e} max {:.1e}, |x_ss - x_u|/|x_u| median {:.1e} max {:.1e}; \
+             |x|/|x_u| max tpm {:.2} ss {:.1}",
+            median(ts.clone()),
+            max(&ts),
+            median(tu.clone()),
+            max(&tu),
+            median(su.clone()),
+            max(&su),
+            max(&norm_t),
+            max(&norm_s)
         );
-        assert!(sum_ts.is_finite());
+        // Measured on these stacks (a regression pin, not a theorem): damping never made the
+        // TPM's answer larger than the exact one, while damped SS reached thousands of times it.
+        assert!(max(&norm_t) <= 1.0 + 1e-9, "{kind:?}");
     }
 }
 
