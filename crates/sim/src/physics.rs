@@ -834,7 +834,8 @@ impl PhysicsWorld {
         }
     }
 
-    /// Joint positions from the multibody coordinates, chain order.
+    /// Joint positions from the multibody coordinates, chain order. Panics if
+    /// `out.len() != self.dof()`.
     pub fn joint_positions(&self, out: &mut [f64]) {
         out.copy_from_slice(&self.q_now);
     }
@@ -869,6 +870,7 @@ impl PhysicsWorld {
 
     /// The effort limit of each joint's motor (N m or N; `f64::MAX` when the URDF has none).
     pub fn effort_limits(&self, out: &mut [f64]) {
+        assert_eq!(out.len(), self.joints.len());
         for (o, s) in out.iter_mut().zip(&self.joints) {
             *o = s.max_force;
         }
@@ -881,6 +883,7 @@ impl PhysicsWorld {
             .expect("multibody exists")
     }
 
+    /// The contact record so far; allocates only the two names of a first contact.
     pub fn contacts(&self) -> ContactStats {
         ContactStats {
             events: self.events,
