@@ -335,7 +335,7 @@ pub const RUN_COLUMNS: [&str; 17] = [
     "elevation final [rad]",
     "peak rate [rad/s]",
     "peak joint",
-    "RMS of |q̇| [rad/s]",
+    "RMS norm q̇ [rad/s]",
     "reorderings",
     "contacts",
     "time below d [s]",
@@ -653,6 +653,13 @@ mod tests {
         assert_eq!(lines[1].matches("---").count(), RUN_COLUMNS.len());
         let r = row(&["a".into(), "1.5".into()]);
         assert_eq!(r, "| a | 1.5 |\n");
+    }
+
+    #[test]
+    fn column_names_hold_no_pipe_that_would_split_the_table() {
+        for c in RUN_COLUMNS.iter().chain(&POINT_COLUMNS) {
+            assert!(!c.contains('|'), "{c}");
+        }
     }
 
     #[test]

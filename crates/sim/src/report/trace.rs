@@ -205,7 +205,7 @@ impl Shadow {
             Controller::new(
                 controller.chain().clone(),
                 config,
-                controller.trajectory().clone(),
+                *controller.trajectory(),
             )
         };
         Ok(Shadow {
