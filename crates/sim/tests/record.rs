@@ -920,3 +920,74 @@ fn a_write_error_is_reported_not_lost() {
         );
     }
 }
+
+/// Every message path of `foxglove/layout.json` (plots, state transitions) names a topic of the
+/// log and fields that its schema has; the 3D panel's topics exist and it follows `world`.
+#[test]
+fn the_shipped_layout_refers_only_to_recorded_topics_and_fields() {
+    let path = out_path("layout");
+    record_run(&path, RunEnd::Completed);
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let mut by_topic: HashMap<String, (Pool, String)> = HashMap::new();
+    for ch in summary.channels.values() {
+        let schema = ch.schema.as_ref().unwrap();
+        by_topic.insert(
+            ch.topic.clone(),
+            (Pool::new(&schema.data), format!(".{}", schema.name)),
+        );
+    }
+    let layout_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../foxglove/layout.json");
+    let layout: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(layout_path).unwrap()).unwrap();
+    let configs = layout["configById"].as_object().unwrap();
+    let mut checked = 0;
+    for (id, config) in configs {
+        if id.starts_with("3D!") {
+            assert_eq!(config["followTf"], "world");
+            for topic in config["topics"].as_object().unwrap().keys() {
+                assert!(
+                    by_topic.contains_key(topic),
+                    "{id}: topic {topic} not in the log"
+                );
+            }
+            continue;
+        }
+        for p in config["paths"].as_array().unwrap() {
+            let value = p["value"].as_str().unwrap();
+            let topic = by_topic
+                .keys()
+                .filter(|t| value.starts_with(t.as_str()) && value[t.len()..].starts_with('.'))
+                .max_by_key(|t| t.len())
+                .unwrap_or_else(|| panic!("{id}: no topic for {value}"));
+            let (pool, root) = &by_topic[topic];
+            // Drop slices and filters: `.points[:]{name=="elbow"}.distance` -> points.distance
+            let mut fields = String::new();
+            let mut depth = 0;
+            for c in value[topic.len() + 1..].chars() {
+                match c {
+                    '[' | '{' => depth += 1,
+                    ']' | '}' => depth -= 1,
+                    _ if depth == 0 => fields.push(c),
+                    _ => {}
+                }
+            }
+            let mut ty = root.clone();
+            let parts: Vec<&str> = fields.split('.').collect();
+            for (k, name) in parts.iter().enumerate() {
+                let desc = &pool.0[&ty];
+                let field = desc
+                    .field
+                    .iter()
+                    .find(|f| f.name() == *name)
+                    .unwrap_or_else(|| panic!("{id}: {value}: {ty} has no field {name}"));
+                if k + 1 < parts.len() {
+                    assert_eq!(field.r#type(), Type::Message, "{id}: {value}: {name}");
+                    ty = pool.resolve(&ty, field.type_name()).unwrap();
+                }
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked >= 30, "only {checked} message paths checked");
+}

@@ -1,0 +1,136 @@
+//! The recorder does not allocate per tick once warm: its messages and batches are reused.
+//! What remains is the `mcap` writer's, per chunk (about 1 MiB of messages, ~350 ticks here):
+//! its per-channel message indexes grow by doubling, about 90 allocations per chunk.
+//! Its own binary: the counting allocator is global.
+
+use control::{Controller, ControllerConfig, TimeLaw, Trajectory};
+use kinematics::{Chain, KinematicsData, forward_kinematics};
+use nalgebra::{Isometry3, Point3, Vector3};
+use sim::obstacles::{ObstacleSet, ObstacleShape, ObstacleSpec};
+use sim::{RecordOptions, Recorder, RecordingSetup, TickFrame};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+const Q0: [f64; 7] = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
+const DT: f64 = 0.001;
+const TICKS: usize = 3000;
+
+#[test]
+fn log_tick_allocates_per_chunk_not_per_tick() {
+    let urdf_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/lwr4.urdf");
+    let urdf_text = std::fs::read_to_string(urdf_path).unwrap();
+    let robot = kinematics::parse_urdf(&urdf_text).unwrap();
+    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
+    let mut data = KinematicsData::new(&chain);
+    forward_kinematics(&chain, &mut data, &Q0);
+    let ee0 = data
+        .frame_pose(chain.frame("flange").unwrap())
+        .translation
+        .vector;
+    let trajectory = Trajectory::circle_through(
+        Point3::from(ee0),
+        0.15,
+        Vector3::z(),
+        Vector3::x(),
+        TimeLaw::Quintic { duration: 3.0 },
+    )
+    .unwrap();
+    let config = ControllerConfig {
+        dt: DT,
+        ..Default::default()
+    };
+    let mut controller = Controller::new(chain.clone(), config, trajectory).unwrap();
+    let specs = vec![ObstacleSpec {
+        name: "ball".into(),
+        shape: ObstacleShape::Ball { radius: 0.04 },
+        position: [0.48, 0.06, 0.63],
+        rpy: [0.0; 3],
+        motion: None,
+    }];
+    let set = ObstacleSet::new(&specs);
+    let poses: Vec<Isometry3<f64>> = vec![set.pose(0)];
+    let path = trajectory.polyline(64);
+    let setup = RecordingSetup {
+        robot: &robot,
+        urdf_text: &urdf_text,
+        chain: &chain,
+        obstacles: &specs,
+        path: &path,
+        critical: 0.1,
+        dangerous: 0.2,
+        scene_text: "",
+        metadata: &[],
+        start_offset_ns: 1_767_225_600_000_000_000,
+    };
+    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("record-alloc.mcap");
+    let options = RecordOptions {
+        background: false,
+        ..Default::default()
+    };
+    let mut recorder = Recorder::create_with(&out, &setup, &options).unwrap();
+    let mut q = Q0.to_vec();
+    let mut qdot = vec![0.0; 7];
+    let mut allocating_ticks = 0;
+    let mut allocations = 0;
+    for k in 0..TICKS {
+        let t = k as f64 * DT;
+        controller.step(t, &q, &set).unwrap();
+        for (v, c) in qdot.iter_mut().zip(controller.record().qdot_cmd.iter()) {
+            *v = *c;
+        }
+        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        recorder
+            .log_tick(&TickFrame {
+                t,
+                q: &q,
+                qdot_measured: &qdot,
+                qdot_applied: &qdot,
+                kinematics: controller.kinematics(),
+                obstacle_poses: &poses,
+                record: controller.record(),
+            })
+            .unwrap();
+        let n = ALLOCATIONS.load(Ordering::Relaxed) - before;
+        if k >= 10 && n > 0 {
+            allocating_ticks += 1;
+            allocations += n;
+        }
+        for (qi, v) in q.iter_mut().zip(&qdot) {
+            *qi += v * DT;
+        }
+    }
+    let stats = recorder.finish().unwrap();
+    assert!(
+        stats.chunks >= 3,
+        "{} chunks: the run is too short",
+        stats.chunks
+    );
+    // One allocation per tick would be 2990; the bound is per chunk.
+    assert!(
+        allocations <= 128 * stats.chunks as usize && allocating_ticks < TICKS / 10,
+        "{allocating_ticks} of {TICKS} ticks allocated ({allocations} allocations), {} chunks",
+        stats.chunks
+    );
+}
