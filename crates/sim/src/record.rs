@@ -151,6 +151,8 @@ pub enum RecordError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("the log was closed by an earlier write error")]
+    Closed,
     #[error("{path}: cannot start the writer thread: {source}")]
     Thread {
         path: PathBuf,
@@ -863,15 +865,16 @@ impl Recorder {
     /// queues it for the writer thread, waiting while the queue is full. A write error of the
     /// thread is returned by a later tick.
     fn submit(&mut self, flush: bool) -> Result<(), RecordError> {
-        let failed = match self.sink.as_mut().expect("not finishing") {
-            Sink::Inline(out) => {
+        match self.sink.as_mut() {
+            None => return Err(RecordError::Closed),
+            Some(Sink::Inline(out)) => {
                 let result = out.write_batch(&self.batch);
                 self.batch.clear();
                 return result;
             }
-            Sink::Background {
+            Some(Sink::Background {
                 full, free, failed, ..
-            } => {
+            }) => {
                 if !failed.load(Ordering::Acquire) {
                     let len = self.batch.messages.len();
                     if len == 0 || (!flush && len < BATCH_TICKS * PER_TICK_TOPICS) {
@@ -884,20 +887,15 @@ impl Recorder {
                         return Ok(());
                     }
                 }
-                true
             }
-        };
-        debug_assert!(failed);
-        // The thread stopped on an error: collect it and carry on inline (every further write
-        // reports the writer's failure).
-        let out = self.sink.take().expect("not finishing").into_out();
-        match out {
-            Ok(out) => {
-                self.sink = Some(Sink::Inline(Box::new(out)));
-                Ok(())
-            }
-            Err(e) => Err(e),
         }
+        // The thread stopped on a write error: return it. The writer is dropped with the
+        // thread, which finishes what the file can still take; later calls return `Closed`.
+        self.sink
+            .take()
+            .expect("matched Some above")
+            .into_out()
+            .and(Err(RecordError::Closed))
     }
 
     /// Ticks logged so far.
@@ -922,7 +920,7 @@ impl Recorder {
             meta.insert("error".to_string(), message.clone());
         }
         self.submit(true)?;
-        let mut out = self.sink.take().expect("not finishing").into_out()?;
+        let mut out = self.sink.take().ok_or(RecordError::Closed)?.into_out()?;
         out.metadata("run_end", meta)?;
         let summary = out
             .writer
