@@ -5,8 +5,8 @@
 //! Why rank-aware: a Householder QR gives a column of `A^T` that depends on earlier ones (a
 //! dependent row of A) a near-zero diagonal but an arbitrary new direction in Q, and later
 //! columns get coordinates along it. When `m > n` there is no room left for such a direction,
-//! and padding R and Q to m columns does not restore `x` (tests/householder_pitfall.rs shows
-//! errors of order 1 and more against Siciliano–Slotine). Here a dependent column gets a zero
+//! and padding R and Q to m columns does not restore `x` (tests/literal_formula.rs shows
+//! relative errors up to 2 against Siciliano–Slotine). Here a dependent column gets a zero
 //! Q column and a zero row of R, so `A = R^T Q^T` with the nonzero columns of Q orthonormal.
 //!
 //! The product `A^# F b`: the Gauss–Jordan steps are row operations, `G = E R`, so
@@ -147,7 +147,7 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
                 (0, true)
             }
         } else if well_conditioned(&ws.g, mr, s, mk, damping, &mut ws.chol) {
-            upper_inverse(&ws.g, mr, s, mk, &mut ws.pk);
+            // P_k = R_kk^{-1}, applied by triangular solves below.
             (mk, false)
         } else {
             for c in 0..mk {
@@ -183,12 +183,40 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
             let col = &ws.g[(s + j) * mr..(s + j) * mr + s];
             ws.t1[j] = b[s + j] - dot(col, &b[..s]);
         }
-        for a in 0..mk {
-            ws.w[s + a] = dot(&ws.pk[a * mk..(a + 1) * mk], &ws.t1[..mk]);
+        let triangular = mk > 1 && !known;
+        if triangular {
+            // R_kk^T w_k = t: forward substitution, R_kk^T lower triangular.
+            for a in 0..mk {
+                let ra = &ws.g[(s + a) * mr + s..(s + a) * mr + s + a + 1];
+                ws.w[s + a] = (ws.t1[a] - dot(&ra[..a], &ws.w[s..s + a])) / ra[a];
+            }
+        } else {
+            for a in 0..mk {
+                ws.w[s + a] = dot(&ws.pk[a * mk..(a + 1) * mk], &ws.t1[..mk]);
+            }
         }
 
         // Block row k <- P_k (block row k), columns s..m (the rest is zero).
-        if mk == 1 {
+        if triangular {
+            // Columns right of the pivot: back substitution with R_kk; then the pivot is I.
+            for c in s + mk..m {
+                let (left, right) = ws.g.split_at_mut(c * mr);
+                let col = &mut right[s..s + mk];
+                for j in (0..mk).rev() {
+                    let rj = &left[(s + j) * mr + s..(s + j) * mr + s + j + 1];
+                    let yj = col[j] / rj[j];
+                    col[j] = yj;
+                    for (y, r) in col[..j].iter_mut().zip(&rj[..j]) {
+                        *y -= r * yj;
+                    }
+                }
+            }
+            for c in 0..mk {
+                let col = &mut ws.g[(s + c) * mr + s..(s + c) * mr + s + mk];
+                col.fill(0.0);
+                col[c] = 1.0;
+            }
+        } else if mk == 1 {
             let p = ws.pk[0];
             for c in s..m {
                 ws.g[c * mr + s] *= p;
@@ -254,24 +282,6 @@ fn well_conditioned(
     }
     let t = damping.sigma_threshold;
     crate::jacobi::cholesky(chol, mk, t * t)
-}
-
-/// `X = R_kk^{-1}` (upper triangular, column-major ld mk) of the nonsingular upper triangular
-/// block at `(s, s)` of `g`.
-fn upper_inverse(g: &[f64], mr: usize, s: usize, mk: usize, x: &mut [f64]) {
-    let r = |i: usize, j: usize| g[(s + j) * mr + s + i];
-    for b in 0..mk {
-        let col = &mut x[b * mk..(b + 1) * mk];
-        col.fill(0.0);
-        col[b] = 1.0 / r(b, b);
-        for a in (0..b).rev() {
-            let mut sum = 0.0;
-            for j in a + 1..=b {
-                sum += r(a, j) * col[j];
-            }
-            col[a] = -sum / r(a, a);
-        }
-    }
 }
 
 #[inline]
