@@ -16,13 +16,11 @@ fn scene(name: &str) -> String {
     format!("{}/scenes/{name}", env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Metadata records by name.
+type Metadata = BTreeMap<String, BTreeMap<String, String>>;
+
 /// (topic, log time) of every message, and the metadata records.
-fn read(
-    path: &Path,
-) -> (
-    Vec<(String, u64)>,
-    BTreeMap<String, BTreeMap<String, String>>,
-) {
+fn read(path: &Path) -> (Vec<(String, u64)>, Metadata) {
     let bytes = std::fs::read(path).unwrap();
     assert!(
         mcap::Summary::read(&bytes).unwrap().is_some(),

@@ -256,18 +256,19 @@ fn check_q0(scene: &Scene, chain: &Chain) -> Result<(), SimError> {
             .into());
     }
     for (j, (q, joint)) in scene.q0.iter().zip(chain.joints()).enumerate() {
-        if let Some(l) = joint.limit {
-            if joint.kind != kinematics::JointKind::Continuous && (*q < l.lower || *q > l.upper) {
-                return Err(scene
-                    .error_at(
-                        &scene.spans.q0,
-                        format!(
-                            "q0[{j}] = {q} is outside the limits [{}, {}] of `{}`",
-                            l.lower, l.upper, joint.name
-                        ),
-                    )
-                    .into());
-            }
+        if let Some(l) = joint.limit
+            && joint.kind != kinematics::JointKind::Continuous
+            && (*q < l.lower || *q > l.upper)
+        {
+            return Err(scene
+                .error_at(
+                    &scene.spans.q0,
+                    format!(
+                        "q0[{j}] = {q} is outside the limits [{}, {}] of `{}`",
+                        l.lower, l.upper, joint.name
+                    ),
+                )
+                .into());
         }
     }
     Ok(())
@@ -434,10 +435,10 @@ pub fn run(
             match &mut plant {
                 Plant::Rapier(world) => world.step(&cmd),
                 Plant::Ideal { q: qi, qdot: vi } => {
-                    for j in 0..n {
-                        qi[j] += cmd[j] * dt;
-                        vi[j] = cmd[j];
+                    for (qj, v) in qi.iter_mut().zip(&cmd) {
+                        *qj += v * dt;
                     }
+                    vi.copy_from_slice(&cmd);
                 }
             }
         }
