@@ -494,6 +494,7 @@ fn report_writes_every_figure_log_and_a_table_that_matches_the_logs() {
         if scene.starts_with("cluttered") {
             names.push(format!("{scene}-min-distance.png"));
         }
+        names.push(format!("{scene}-ee-error-solvers.png"));
         for name in names {
             let bytes = std::fs::read(out.join(&name)).unwrap_or_else(|e| panic!("{name}: {e}"));
             assert!(bytes.len() > 1000, "{name} is nearly empty");

@@ -68,6 +68,7 @@ pub fn figure_files(scene: &str) -> Vec<String> {
     if CLUTTERED_SCENES.contains(&scene) {
         names.push(format!("{scene}-min-distance.png"));
     }
+    names.push(format!("{scene}-ee-error-solvers.png"));
     names
 }
 
@@ -553,6 +554,39 @@ pub(super) fn draw_all(out: &Path, runs: &[RunResult]) -> Result<Vec<PathBuf>, F
             p.references = thresholds(of_scene[0]);
             figures.push(vec![p]);
         }
+        // TPM against Siciliano–Slotine in closed loop.
+        let mut p = Panel::new(
+            format!("{scene} — end-effector task error, TPM and Siciliano–Slotine"),
+            "||r_d - r_ee|| [m]",
+            YAxis::Log,
+        );
+        for r in &of_scene {
+            let ss = runs.iter().find(|s| {
+                s.solver == SolverKind::SicilianoSlotine
+                    && s.scene == r.scene
+                    && s.policy == r.policy
+            });
+            let colors = match r.policy {
+                Policy::Always => (PALETTE[3], PALETTE[1]),
+                Policy::OnDanger => (PALETTE[0], PALETTE[2]),
+            };
+            let name = policy_name(r.policy);
+            p.lines.push(Line::new(
+                format!("{name}, TPM"),
+                colors.0,
+                &r.trace.t,
+                &r.trace.ee_error,
+            ));
+            if let Some(ss) = ss {
+                p.lines.push(Line::new(
+                    format!("{name}, Siciliano–Slotine"),
+                    colors.1,
+                    &ss.trace.t,
+                    &ss.trace.ee_error,
+                ));
+            }
+        }
+        figures.push(vec![p]);
         for (i, panels) in figures.into_iter().enumerate() {
             let file = path(i);
             draw_figure(&file, panels, t_end)?;
@@ -637,7 +671,7 @@ mod tests {
 
     #[test]
     fn figures_are_named_per_scene_and_quantity() {
-        assert_eq!(figure_files("near").len(), 6);
+        assert_eq!(figure_files("near").len(), 7);
         assert!(figure_files("cluttered-2").contains(&"cluttered-2-min-distance.png".to_string()));
     }
 

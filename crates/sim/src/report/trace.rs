@@ -202,11 +202,7 @@ impl Shadow {
             if let Some(d) = damping {
                 config.damping = d;
             }
-            Controller::new(
-                controller.chain().clone(),
-                config,
-                *controller.trajectory(),
-            )
+            Controller::new(controller.chain().clone(), config, *controller.trajectory())
         };
         Ok(Shadow {
             obstacles: ObstacleSet::new(obstacles),
