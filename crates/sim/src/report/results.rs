@@ -36,6 +36,8 @@ pub struct SolverComparison {
     /// Damped same-state differences: median and 99th percentile over all ticks, rad/s.
     pub same_state_damped_median: Option<f64>,
     pub same_state_damped_p99: Option<f64>,
+    /// Ticks at which the damped difference exceeds [`TOLERANCE_CLOSED_LOOP`].
+    pub same_state_damped_over_tolerance: usize,
     /// Undamped: ticks whose undamped command exceeds the ill-conditioning bound.
     pub ill_conditioned_ticks: u64,
     /// Undamped, over all ticks: the largest relative difference, how many ticks exceed
@@ -91,6 +93,10 @@ pub fn solver_comparison(runs: &[RunResult]) -> SolverComparison {
     damped.sort_by(f64::total_cmp);
     c.same_state_damped_median = quantile(&damped, 0.5);
     c.same_state_damped_p99 = quantile(&damped, 0.99);
+    c.same_state_damped_over_tolerance = damped
+        .iter()
+        .filter(|d| **d > TOLERANCE_CLOSED_LOOP)
+        .count();
     c
 }
 
@@ -490,7 +496,8 @@ pub fn results_markdown(
         s,
         "- Same state, scenes' damping (at every tick of every TPM run, Siciliano–Slotine \
          solves the identical stack; solver outputs compared, {} ticks): largest difference {} \
-         rad/s (median {}, 99th percentile {}), {} the tolerance {:.0e} rad/s. Damping acts on \
+         rad/s (median {}, 99th percentile {}), {} the tolerance {:.0e} rad/s, exceeded at {} \
+         ticks ({:.2}%). Damping acts on \
          different matrices in the two algorithms (TPM: the pivot blocks R_kk; \
          Siciliano–Slotine: the projected tasks A_k P_(k-1), whose damped pseudo-inverse also \
          makes P_k no longer a projector), so the damped solutions differ by construction.",
@@ -499,7 +506,10 @@ pub fn results_markdown(
         number(comparison.same_state_damped_median),
         number(comparison.same_state_damped_p99),
         within(comparison.same_state_damped, TOLERANCE_CLOSED_LOOP),
-        TOLERANCE_CLOSED_LOOP
+        TOLERANCE_CLOSED_LOOP,
+        comparison.same_state_damped_over_tolerance,
+        100.0 * comparison.same_state_damped_over_tolerance as f64
+            / comparison.same_state_ticks.max(1) as f64
     );
     let _ = writeln!(
         s,
