@@ -593,14 +593,19 @@ fn report_rejects_a_missing_scene_folder_with_exit_code_2() {
 }
 
 #[test]
-fn report_rejects_zero_jobs_and_a_bad_duration() {
-    for args in [["--jobs", "0"], ["--duration", "-1"]] {
-        let status = Command::new(env!("CARGO_BIN_EXE_tpm"))
-            .arg("report")
-            .args(args)
+fn report_rejects_zero_jobs_and_a_bad_duration_with_exit_code_2() {
+    for (arg, message) in [
+        ("--jobs=0", "--jobs must be at least 1"),
+        ("--duration=-1", "--duration must be a positive number"),
+        ("--duration=nan", "--duration must be a positive number"),
+    ] {
+        let output = Command::new(env!("CARGO_BIN_EXE_tpm"))
+            .args(["report", arg])
             .output()
             .unwrap();
-        assert_eq!(status.status.code(), Some(2), "{args:?}");
+        assert_eq!(output.status.code(), Some(2), "{arg}");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(stderr.contains(message), "{arg}: {stderr}");
     }
 }
 
