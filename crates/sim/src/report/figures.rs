@@ -331,8 +331,17 @@ fn draw_panel<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Draws `panels` stacked vertically into a PNG at `path`.
-fn draw_figure(path: &Path, mut panels: Vec<Panel>, t_end: f64) -> Result<(), FigureError> {
+/// Draws `panels` stacked vertically into a PNG at `path`, with text when a font is loaded.
+fn draw_figure(path: &Path, panels: Vec<Panel>, t_end: f64) -> Result<(), FigureError> {
+    draw_figure_with(path, panels, t_end, font_loaded())
+}
+
+fn draw_figure_with(
+    path: &Path,
+    mut panels: Vec<Panel>,
+    t_end: f64,
+    text: bool,
+) -> Result<(), FigureError> {
     for p in &mut panels {
         if p.axis == YAxis::Log {
             log_values(&mut p.lines);
@@ -345,7 +354,6 @@ fn draw_figure(path: &Path, mut panels: Vec<Panel>, t_end: f64) -> Result<(), Fi
     };
     let (w, h) = (FIGURE_WIDTH, height);
     let mut buffer = vec![255u8; (w * h * 3) as usize];
-    let text = font_loaded();
     {
         let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| draw_error(path, e))?;
@@ -673,6 +681,30 @@ mod tests {
     fn figures_are_named_per_scene_and_quantity() {
         assert_eq!(figure_files("near").len(), 7);
         assert!(figure_files("cluttered-2").contains(&"cluttered-2-min-distance.png".to_string()));
+    }
+
+    #[test]
+    fn without_a_font_a_figure_is_still_drawn_without_text() {
+        let dir = std::env::temp_dir().join(format!("tpm-fig-nofont-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("f.png");
+        let mut panels = Vec::new();
+        for axis in [YAxis::Linear, YAxis::Log] {
+            let mut p = Panel::new("t", "y", axis);
+            p.lines
+                .push(Line::new("a", BLACK, &[0.0, 1.0], &[1e-3, 1.0]));
+            p.references.push((0.5, "ref".into()));
+            p.marks.push(0.5);
+            panels.push(p);
+        }
+        draw_figure_with(&path, panels, 1.0, false).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        assert_eq!(
+            u32::from_be_bytes(bytes[20..24].try_into().unwrap()),
+            TWO_PANEL_HEIGHT
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
