@@ -427,6 +427,7 @@ impl Controller {
                 cost: tr.cost,
                 region: tr.region,
                 pinned_critical: task == EE_TASK,
+                pinned_last: task == ELEVATION_TASK,
                 in_stack,
             });
         }

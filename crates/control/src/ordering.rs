@@ -44,14 +44,18 @@ pub struct Candidate {
     /// The task belongs to the critical sub-stack regardless of its region (the end-effector,
     /// DESIGN.md: "the end-effector task starts in the critical sub-stack").
     pub pinned_critical: bool,
+    /// The task is always the last of the stack (the elevation, whose cost d + 1 "will never
+    /// overcome the others, which are associated with collision avoidance", §3.1).
+    pub pinned_last: bool,
     /// The task is in the stack this tick (policy decided).
     pub in_stack: bool,
 }
 
 /// §3.2: stack = stack_c ++ stack_d, where
 /// - stack_c holds the pinned tasks and every critical one, sorted by cost (distance), closest first;
-/// - stack_d holds the dangerous tasks sorted by cost, then the others (safe tasks and the
-///   elevation) in base order: those outside the dangerous region are not reordered.
+/// - stack_d holds the dangerous tasks sorted by cost, then the safe ones in base order (those
+///   outside the dangerous region are not reordered), then the pinned-last task (the
+///   elevation, below every collision task).
 ///
 /// Ties keep base order (the sort is stable). Writes task indices into `order` (cleared first);
 /// allocates nothing when `order` has the capacity for all candidates.
@@ -60,6 +64,8 @@ pub fn reorder(candidates: &[Candidate], order: &mut Vec<usize>) {
     let group = |c: &Candidate| {
         if c.pinned_critical || c.region == Region::Critical {
             0
+        } else if c.pinned_last {
+            3
         } else if c.region == Region::Dangerous {
             1
         } else {
@@ -74,7 +80,7 @@ pub fn reorder(candidates: &[Candidate], order: &mut Vec<usize>) {
             .find(|c| c.task == task)
             .expect("task comes from candidates");
         let g = group(c);
-        (g, if g == 2 { 0.0 } else { c.cost })
+        (g, if g >= 2 { 0.0 } else { c.cost })
     };
     for i in 1..order.len() {
         let mut j = i;
@@ -107,6 +113,7 @@ mod tests {
                 cost: distances[0],
                 region: T.classify(distances[0], Region::Safe),
                 pinned_critical: true,
+                pinned_last: false,
                 in_stack: true,
             },
             Candidate {
@@ -114,6 +121,7 @@ mod tests {
                 cost: T.dangerous + 1.0,
                 region: Region::Safe,
                 pinned_critical: false,
+                pinned_last: true,
                 in_stack: true,
             },
         ];
@@ -123,6 +131,7 @@ mod tests {
                 cost: d,
                 region: T.classify(d, Region::Safe),
                 pinned_critical: false,
+                pinned_last: false,
                 in_stack: true,
             });
         }
@@ -136,31 +145,31 @@ mod tests {
     }
 
     #[test]
-    fn all_safe_keeps_the_base_order() {
-        assert_eq!(order_of(&[0.5, 0.9, 0.3, 0.7]), vec![0, 1, 2, 3, 4]);
+    fn all_safe_keeps_the_base_order_with_the_elevation_last() {
+        assert_eq!(order_of(&[0.5, 0.9, 0.3, 0.7]), vec![0, 2, 3, 4, 1]);
     }
 
     #[test]
     fn one_dangerous_point_rises_to_second_place_under_the_end_effector() {
-        assert_eq!(order_of(&[0.5, 0.9, 0.3, 0.15]), vec![0, 4, 1, 2, 3]);
+        assert_eq!(order_of(&[0.5, 0.9, 0.3, 0.15]), vec![0, 4, 2, 3, 1]);
         // Even when the end-effector is farther from the obstacle than the dangerous point.
-        assert_eq!(order_of(&[0.9, 0.12, 0.3, 0.7]), vec![0, 2, 1, 3, 4]);
+        assert_eq!(order_of(&[0.9, 0.7, 0.3, 0.12]), vec![0, 4, 2, 3, 1]);
     }
 
     #[test]
     fn a_critical_point_closer_than_the_end_effector_overtakes_it() {
-        assert_eq!(order_of(&[0.5, 0.9, 0.05, 0.7]), vec![3, 0, 1, 2, 4]);
+        assert_eq!(order_of(&[0.5, 0.9, 0.05, 0.7]), vec![3, 0, 2, 4, 1]);
         // A critical point farther than the end-effector does not.
-        assert_eq!(order_of(&[0.03, 0.9, 0.05, 0.7]), vec![0, 3, 1, 2, 4]);
+        assert_eq!(order_of(&[0.03, 0.9, 0.05, 0.7]), vec![0, 3, 2, 4, 1]);
     }
 
     #[test]
     fn several_critical_points_are_sorted_by_distance() {
         assert_eq!(order_of(&[0.5, 0.08, 0.02, 0.05]), vec![3, 4, 2, 0, 1]);
-        // Critical then dangerous then the rest: each group sorted, safe ones in base order.
+        // Critical, then dangerous, each sorted; then the safe ones in base order; elevation last.
         assert_eq!(
             order_of(&[0.5, 0.15, 0.07, 0.9, 0.12]),
-            vec![3, 0, 5, 2, 1, 4]
+            vec![3, 0, 5, 2, 4, 1]
         );
     }
 
