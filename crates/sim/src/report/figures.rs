@@ -219,7 +219,7 @@ fn y_label(axis: YAxis, v: f64) -> String {
             if (v - v.round()).abs() < 1e-6 {
                 format!("1e{}", v.round() as i64)
             } else {
-                String::new()
+                format!("{:.1e}", 10f64.powf(v))
             }
         }
         YAxis::Rank => {
@@ -262,9 +262,15 @@ fn draw_panel<DB: DrawingBackend>(
             .label_style(("sans-serif", 14))
             .x_label_formatter(&x_formatter)
             .y_label_formatter(&formatter);
-        if axis != YAxis::Linear {
-            let n = (hi - lo).round().clamp(2.0, 12.0) as usize;
-            mesh.y_labels(n + 1);
+        match axis {
+            // A label per decade, or about six over a narrow range.
+            YAxis::Log => {
+                mesh.y_labels(((hi - lo).round() as usize).clamp(6, 12));
+            }
+            YAxis::Rank => {
+                mesh.y_labels(((hi - lo).round() as usize).clamp(2, 12) + 1);
+            }
+            YAxis::Linear => {}
         }
     } else {
         mesh.x_labels(0).y_labels(0);
@@ -654,9 +660,9 @@ mod tests {
     }
 
     #[test]
-    fn log_axis_labels_only_the_decades() {
+    fn log_axis_labels_show_the_values_not_their_logarithms() {
         assert_eq!(y_label(YAxis::Log, -3.0), "1e-3");
-        assert_eq!(y_label(YAxis::Log, -2.5), "");
+        assert_eq!(y_label(YAxis::Log, -2.5), "3.2e-3");
         assert_eq!(y_label(YAxis::Rank, -2.0), "2");
         assert_eq!(y_label(YAxis::Rank, 1.0), "");
         assert_eq!(y_label(YAxis::Linear, 0.25), "0.25");
