@@ -13,5 +13,5 @@ mod tpm;
 
 pub use damping::Damping;
 pub use error::PriorityError;
-pub use solver::{Solution, Solver, SolverKind, TaskState};
+pub use solver::{RANK_RTOL, Solution, Solver, SolverKind, TaskState};
 pub use stack::Stack;
