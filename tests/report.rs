@@ -286,6 +286,8 @@ fn read_log(path: &Path, topics: &[&str]) -> Vec<(String, u64, Msg)> {
 struct Recomputed {
     ticks: usize,
     point_min: BTreeMap<String, f64>,
+    /// Ticks each point spent in the dangerous and the critical region.
+    point_regions: BTreeMap<String, (usize, usize)>,
     ee_max: f64,
     ee_final: f64,
     elevation_max: f64,
@@ -294,6 +296,8 @@ struct Recomputed {
     rms_rate_norm: f64,
     reorderings: usize,
     time_below_d: f64,
+    /// Controller period from the log times, s.
+    tick: f64,
 }
 
 fn recompute(path: &Path) -> Recomputed {
@@ -340,6 +344,12 @@ fn recompute(path: &Path) -> Recomputed {
                 let d_dangerous = f64_or_zero(m, "dangerous");
                 let mut smallest = f64::INFINITY;
                 for p in messages(m, "points") {
+                    let counts = r.point_regions.entry(text(p, "name")).or_default();
+                    match text(p, "region").as_str() {
+                        "dangerous" => counts.0 += 1,
+                        "critical" => counts.1 += 1,
+                        _ => {}
+                    }
                     if let Some(d) = opt_f64(p, "distance") {
                         let e = r.point_min.entry(text(p, "name")).or_insert(f64::INFINITY);
                         *e = e.min(d);
@@ -359,6 +369,7 @@ fn recompute(path: &Path) -> Recomputed {
         0.0
     };
     r.time_below_d = below as f64 * tick;
+    r.tick = tick;
     r
 }
 
@@ -549,6 +560,23 @@ fn report_writes_every_figure_log_and_a_table_that_matches_the_logs() {
                 .find(|p| p["run"] == label && &p["point"] == name)
                 .unwrap_or_else(|| panic!("no row for {label} {name}"));
             assert_printed(&prow["min distance [m]"], *min, &what(name));
+        }
+        let mut in_regions = 0;
+        for (name, (dangerous, critical)) in &r.point_regions {
+            let prow = points
+                .iter()
+                .find(|p| p["run"] == label && &p["point"] == name)
+                .unwrap_or_else(|| panic!("no row for {label} {name}"));
+            let t = |n: usize| n as f64 * r.tick;
+            assert_printed(&prow["dangerous [s]"], t(*dangerous), &what(name));
+            assert_printed(&prow["critical [s]"], t(*critical), &what(name));
+            in_regions += dangerous + critical;
+        }
+        if label.starts_with("near") || label.starts_with("on-path") {
+            assert!(
+                in_regions > 0,
+                "{label}: some point is dangerous at some tick"
+            );
         }
     }
 
