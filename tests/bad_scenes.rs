@@ -125,7 +125,7 @@ fn negative_duration_or_dt() {
 fn obstacle_intersecting_the_arm_at_the_start() {
     // A ball around the elbow at q0.
     let s = seed().replace(
-        "position = [0.4226, 0.0512, 0.5664]",
+        "position = [0.3825, -0.0238, 0.4664]",
         "position = [0.2526, 0.0512, 0.6164]",
     );
     assert_bad(
@@ -163,7 +163,7 @@ fn nan_anywhere() {
         ),
         (
             "obstacle position",
-            "position = [0.4226,",
+            "position = [0.3825,",
             "position = [nan,",
         ),
         ("obstacle radius", "radius = 0.04", "radius = nan"),
