@@ -431,7 +431,12 @@ impl Controller {
                 in_stack,
             });
         }
-        reorder(&self.candidates, &mut rec.order);
+        reorder(
+            &self.candidates,
+            &self.previous_order,
+            cfg.hysteresis,
+            &mut rec.order,
+        );
         rec.order_changed = self.ticks > 0 && rec.order != self.previous_order;
         self.ticks += 1;
         self.previous_order.clear();

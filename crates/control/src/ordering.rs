@@ -57,11 +57,23 @@ pub struct Candidate {
 ///   outside the dangerous region are not reordered), then the pinned-last task (the
 ///   elevation, below every collision task).
 ///
-/// Ties keep base order (the sort is stable). Writes task indices into `order` (cleared first);
-/// allocates nothing when `order` has the capacity for all candidates.
-pub fn reorder(candidates: &[Candidate], order: &mut Vec<usize>) {
+/// The sorting by distance has the same hysteresis as the regions: two tasks of one group keep
+/// last tick's relative order (`previous`, task indices highest first) until the later one is
+/// closer than the earlier by more than `band`; without it two points at nearly equal
+/// distances swap places every tick. Tasks new to the group are placed by cost. Ties keep base
+/// order. Writes task indices into `order` (cleared first); allocates nothing when `order` has
+/// the capacity for all candidates.
+pub fn reorder(candidates: &[Candidate], previous: &[usize], band: f64, order: &mut Vec<usize>) {
     order.clear();
-    let group = |c: &Candidate| {
+    order.extend(candidates.iter().filter(|c| c.in_stack).map(|c| c.task));
+    let candidate = |task: usize| {
+        candidates
+            .iter()
+            .find(|c| c.task == task)
+            .expect("task comes from candidates")
+    };
+    let group = |task: usize| {
+        let c = candidate(task);
         if c.pinned_critical || c.region == Region::Critical {
             0
         } else if c.pinned_last {
@@ -72,27 +84,35 @@ pub fn reorder(candidates: &[Candidate], order: &mut Vec<usize>) {
             2
         }
     };
-    order.extend(candidates.iter().filter(|c| c.in_stack).map(|c| c.task));
-    // Insertion sort: stable, in place, and the stacks hold a handful of tasks.
+    // First pass: by group; inside the sorted groups, last tick's order, then new tasks by cost.
     let key = |task: usize| {
-        let c = candidates
-            .iter()
-            .find(|c| c.task == task)
-            .expect("task comes from candidates");
-        let g = group(c);
-        (g, if g >= 2 { 0.0 } else { c.cost })
+        let g = group(task);
+        if g >= 2 {
+            return (g, 0, 0.0);
+        }
+        match previous.iter().position(|&t| t == task) {
+            Some(rank) => (g, 0, rank as f64),
+            None => (g, 1, candidate(task).cost),
+        }
     };
+    insertion_sort(order, |a, b| key(a) < key(b));
+    // Second pass: inside groups 0 and 1, a task moves ahead only when closer by more than band.
+    insertion_sort(order, |a, b| {
+        let g = group(a);
+        g <= 1 && g == group(b) && candidate(a).cost < candidate(b).cost - band
+    });
+}
+
+/// Stable in-place insertion sort: `a` moves ahead of `b` while `precedes(a, b)`. The stacks
+/// hold a handful of tasks.
+fn insertion_sort(order: &mut [usize], precedes: impl Fn(usize, usize) -> bool) {
     for i in 1..order.len() {
         let mut j = i;
-        while j > 0 && precedes(key(order[j]), key(order[j - 1])) {
+        while j > 0 && precedes(order[j], order[j - 1]) {
             order.swap(j, j - 1);
             j -= 1;
         }
     }
-}
-
-fn precedes(a: (u8, f64), b: (u8, f64)) -> bool {
-    a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
 }
 
 #[cfg(test)]
@@ -140,7 +160,7 @@ mod tests {
 
     fn order_of(distances: &[f64]) -> Vec<usize> {
         let mut order = Vec::with_capacity(8);
-        reorder(&candidates(distances), &mut order);
+        reorder(&candidates(distances), &[], T.hysteresis, &mut order);
         order
     }
 
@@ -179,7 +199,7 @@ mod tests {
         c[2].in_stack = false;
         c[4].in_stack = false;
         let mut order = Vec::new();
-        reorder(&c, &mut order);
+        reorder(&c, &[], T.hysteresis, &mut order);
         assert_eq!(order, vec![0, 3, 1]);
     }
 
@@ -216,5 +236,41 @@ mod tests {
             region = next;
         }
         assert!(changes <= 1, "{changes} region changes");
+    }
+
+    /// Two dangerous points whose distances cross back and forth by less than the band keep
+    /// their order; a lead larger than the band swaps them.
+    #[test]
+    fn points_at_nearly_equal_distances_do_not_swap_every_tick() {
+        let mut previous: Vec<usize> = Vec::new();
+        let mut order = Vec::with_capacity(8);
+        let mut changes = 0;
+        for i in 0..1000 {
+            let wobble = 0.004 * (i as f64 * 0.9).sin();
+            let c = candidates(&[0.5, 0.15 + wobble, 0.15 - wobble, 0.9]);
+            reorder(&c, &previous, T.hysteresis, &mut order);
+            changes += usize::from(!previous.is_empty() && order != previous);
+            previous.clone_from(&order);
+        }
+        assert_eq!(changes, 0, "order changed {changes} times");
+        // Without the band the same wobble swaps them all the time.
+        let mut previous: Vec<usize> = Vec::new();
+        let mut swaps = 0;
+        for i in 0..1000 {
+            let wobble = 0.004 * (i as f64 * 0.9).sin();
+            reorder(
+                &candidates(&[0.5, 0.15 + wobble, 0.15 - wobble, 0.9]),
+                &previous,
+                0.0,
+                &mut order,
+            );
+            swaps += usize::from(!previous.is_empty() && order != previous);
+            previous.clone_from(&order);
+        }
+        assert!(swaps > 100, "{swaps}");
+        // A clear lead wins.
+        let c = candidates(&[0.5, 0.17, 0.12, 0.9]);
+        reorder(&c, &[0, 2, 3, 4, 1], T.hysteresis, &mut order);
+        assert_eq!(order, vec![0, 3, 2, 4, 1]);
     }
 }

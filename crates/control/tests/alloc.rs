@@ -34,7 +34,7 @@ static GLOBAL: Counting = Counting;
 fn a_tick_allocates_nothing() {
     let chain = lwr4();
     let elbow = point_at(&chain, "link_4", [0.0; 3], &Q0);
-    let ball = Spheres::one([elbow.x + 0.17, elbow.y, elbow.z - 0.05], 0.04);
+    let ball = Spheres::one([elbow.x + 0.13, elbow.y - 0.075, elbow.z - 0.15], 0.04);
     for solver in [SolverKind::Tpm, SolverKind::SicilianoSlotine] {
         for policy in [Policy::Always, Policy::OnDanger] {
             let cfg = ControllerConfig {

@@ -83,7 +83,7 @@ fn literal_eq8_reading_diverges_and_the_consistent_pairs_converge() {
 fn keeps_the_elbow_out_of_the_critical_region_while_tracking() {
     let chain = lwr4();
     let elbow = point_at(&chain, "link_4", [0.0; 3], &Q0);
-    let ball = Spheres::one([elbow.x + 0.17, elbow.y, elbow.z - 0.05], 0.04);
+    let ball = Spheres::one([elbow.x + 0.13, elbow.y - 0.075, elbow.z - 0.15], 0.04);
     for policy in [Policy::Always, Policy::OnDanger] {
         let mut min_elbow = f64::INFINITY;
         let mut worst_ee = 0.0_f64;
