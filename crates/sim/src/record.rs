@@ -237,12 +237,26 @@ impl Out {
         msg: &T,
         log_time: u64,
     ) -> Result<(), RecordError> {
-        self.buf.clear();
-        prost::Message::encode(msg, &mut self.buf).map_err(|e| RecordError::Encode {
-            path: self.path.clone(),
-            topic,
-            message: e.to_string(),
-        })?;
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        let written = prost::Message::encode(msg, &mut buf)
+            .map_err(|e| RecordError::Encode {
+                path: self.path.clone(),
+                topic,
+                message: e.to_string(),
+            })
+            .and_then(|()| self.write_message(channel, log_time, &buf));
+        self.buf = buf;
+        written
+    }
+
+    /// Writes one encoded message, numbering each channel's messages from 1.
+    fn write_message(
+        &mut self,
+        channel: u16,
+        log_time: u64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
         let sequence = self.sequence.get_mut(&channel).expect("channel added");
         let header = MessageHeader {
             channel_id: channel,
@@ -252,34 +266,17 @@ impl Out {
         };
         *sequence = sequence.wrapping_add(1);
         self.writer
-            .write_to_known_channel(&header, &self.buf)
-            .map_err(|source| RecordError::Write {
-                path: self.path.clone(),
-                source,
-            })?;
+            .write_to_known_channel(&header, data)
+            .map_err(|source| self.write_error(source))?;
         self.messages += 1;
         Ok(())
     }
 
-    /// Writes a tick's messages in order, numbering each channel's messages from 1.
+    /// Writes a tick's messages in order.
     fn write_batch(&mut self, batch: &Batch) -> Result<(), RecordError> {
         let mut start = 0;
         for &(channel, log_time, end) in &batch.messages {
-            let sequence = self.sequence.get_mut(&channel).expect("channel added");
-            let header = MessageHeader {
-                channel_id: channel,
-                sequence: *sequence,
-                log_time,
-                publish_time: log_time,
-            };
-            *sequence = sequence.wrapping_add(1);
-            self.writer
-                .write_to_known_channel(&header, &batch.data[start..end])
-                .map_err(|source| RecordError::Write {
-                    path: self.path.clone(),
-                    source,
-                })?;
-            self.messages += 1;
+            self.write_message(channel, log_time, &batch.data[start..end])?;
             start = end;
         }
         Ok(())
