@@ -6,7 +6,7 @@ use crate::error::ControlError;
 use crate::obstacle::ObstacleField;
 use crate::ordering::{Candidate, Thresholds, reorder};
 use crate::record::{PointRecord, Region, TaskKind, TaskRecord, TickRecord};
-use crate::tasks::{Nearest, away_direction, nearest, nearest_on_segment, repulsive_velocity};
+use crate::tasks::{Nearest, away_direction, nearest, nearest_on_segment, nearest_with_repulsion};
 use crate::trajectory::Trajectory;
 use kinematics::{
     Chain, FrameId, KinematicsData, forward_kinematics, link_axis_elevation, point_jacobian,
@@ -326,9 +326,9 @@ impl Controller {
         );
         self.task_a[EE_TASK].copy_from(&self.jacobian);
         let (r_d, rdot_d) = self.trajectory.sample(t);
-        let near = nearest(obstacles, &p_ee);
+        let (near, rdot_o) =
+            nearest_with_repulsion(obstacles, &p_ee, &cfg.repulsion_ee, self.eta[0]);
         self.eta[0] = away_direction(&p_ee, &near, self.eta[0]);
-        let rdot_o = repulsive_velocity(obstacles, &p_ee, &cfg.repulsion_ee, self.eta[0]);
         let e1 = r_d - p_ee;
         let b1 = rdot_d + rdot_o + e1 * cfg.kp_ee;
         self.task_b[EE_TASK] = [b1.x, b1.y, b1.z];

@@ -51,27 +51,32 @@ pub fn away_direction(p: &Point3<f64>, nearest: &Nearest, fallback: Vector3<f64>
     }
 }
 
-/// eq. (5) summed over every obstacle within reach (2 rho, where eq. (6) has fallen to
-/// V_max / (1 + e^(3 alpha))): r_dot_o = sum_j v(P, O_j) eta_j.
-pub fn repulsive_velocity(
+/// The nearest obstacle to `p` and eq. (5) summed over every obstacle within reach (2 rho,
+/// where eq. (6) has fallen to V_max / (1 + e^(3 alpha))): r_dot_o = sum_j v(P, O_j) eta_j,
+/// in one pass over the obstacles. `fallback` is last tick's eta, for a point on a surface.
+pub fn nearest_with_repulsion(
     obstacles: &dyn ObstacleField,
     p: &Point3<f64>,
     repulsion: &Repulsion,
     fallback: Vector3<f64>,
-) -> Vector3<f64> {
+) -> (Nearest, Vector3<f64>) {
+    let mut best = Nearest::NONE;
     let mut v = Vector3::zeros();
     for i in 0..obstacles.len() {
         let prox = obstacles.closest(i, p);
+        let here = Nearest {
+            index: Some(i),
+            distance: prox.distance,
+            closest: prox.point,
+        };
+        if prox.distance < best.distance {
+            best = here;
+        }
         if prox.distance.is_finite() && prox.distance < 2.0 * repulsion.rho {
-            let n = Nearest {
-                index: Some(i),
-                distance: prox.distance,
-                closest: prox.point,
-            };
-            v += away_direction(p, &n, fallback) * repulsion.gain(prox.distance);
+            v += away_direction(p, &here, fallback) * repulsion.gain(prox.distance);
         }
     }
-    v
+    (best, v)
 }
 
 /// The point of the segment `a`-`b` nearest to the obstacles: golden-section search on the
