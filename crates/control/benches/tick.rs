@@ -32,7 +32,7 @@ impl ObstacleField for Ball {
 fn bench(c: &mut Criterion) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/lwr4.urdf");
     let chain = Chain::from_urdf_file(std::path::Path::new(path), "link_0", "flange").unwrap();
-    let q = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
+    let q0 = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
     let start = Point3::new(0.2103, -0.0572, 1.0378);
     let circle = Trajectory::circle_through(
         start,
@@ -78,15 +78,21 @@ fn bench(c: &mut Criterion) {
             ..ControllerConfig::default()
         };
         let mut controller = Controller::new(chain.clone(), cfg, circle).unwrap();
+        // The state follows the command (q += q_dot dt), so every tick is one of a real run
+        // along the circle; the run restarts from q0 after its 9 s.
         let mut t = 0.0;
+        let mut q = q0;
         group.bench_function(name, |b| {
             b.iter(|| {
+                let r = controller.step(black_box(t), black_box(&q), &ball).unwrap();
+                for (qi, v) in q.iter_mut().zip(r.qdot_cmd.iter()) {
+                    *qi += v * 1e-3;
+                }
                 t += 1e-3;
                 if t > 9.0 {
                     t = 0.0;
+                    q = q0;
                 }
-                let r = controller.step(black_box(t), black_box(&q), &ball).unwrap();
-                black_box(r.qdot_cmd[0]);
             })
         });
     }
