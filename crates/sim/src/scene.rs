@@ -299,19 +299,6 @@ impl Scene {
             }
         })?;
 
-        let positive = |v: &Spanned<f64>, what: &str| {
-            if v.get_ref().is_finite() && *v.get_ref() > 0.0 {
-                Ok(*v.get_ref())
-            } else {
-                Err(invalid(
-                    v.span(),
-                    format!(
-                        "{what} must be a positive number of seconds, got {}",
-                        v.get_ref()
-                    ),
-                ))
-            }
-        };
         let positive_at = |v: f64, span: &Range<usize>, what: &str| {
             if v.is_finite() && v > 0.0 {
                 Ok(v)
@@ -322,6 +309,7 @@ impl Scene {
                 ))
             }
         };
+        let positive = |v: &Spanned<f64>, what: &str| positive_at(*v.get_ref(), &v.span(), what);
         let duration = positive(&file.duration, "duration")?;
         let dt = positive(&file.dt, "dt")?;
         if dt > duration {

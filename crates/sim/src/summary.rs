@@ -59,7 +59,8 @@ pub struct Summary {
     /// Ticks at which the stack order changed.
     pub reorderings: u64,
     /// Arm–obstacle contacts that started during the run (Rapier). With `--physics none`,
-    /// ticks at which a link's collision shape intersected an obstacle.
+    /// which has no collision shapes, ticks at which a watched point (end-effector or control
+    /// point) was inside an obstacle.
     pub contacts: u64,
     /// Ticks at which the velocity limits scaled the command down.
     pub velocity_limited_ticks: u64,
