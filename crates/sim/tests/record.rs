@@ -464,6 +464,52 @@ fn ns(t: f64) -> u64 {
 
 // ---- the tests ------------------------------------------------------------------------------
 
+/// The LWR4 with no obstacles and no path, for the tests of the recorder's edges.
+struct Bare {
+    urdf_text: String,
+    robot: Robot,
+    chain: Chain,
+}
+
+impl Bare {
+    fn load() -> Bare {
+        let urdf_text = std::fs::read_to_string(urdf_path()).unwrap();
+        let robot = kinematics::parse_urdf(&urdf_text).unwrap();
+        let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
+        Bare {
+            urdf_text,
+            robot,
+            chain,
+        }
+    }
+
+    fn setup(&self) -> RecordingSetup<'_> {
+        RecordingSetup {
+            robot: &self.robot,
+            urdf_text: &self.urdf_text,
+            chain: &self.chain,
+            obstacles: &[],
+            path: &[],
+            critical: 0.1,
+            dangerous: 0.2,
+            scene_text: "",
+            metadata: &[],
+            start_offset_ns: OFFSET_NS,
+        }
+    }
+
+    /// A controller holding a point, stepped once at q0 with no obstacle.
+    fn stepped_controller(&self) -> Controller {
+        let trajectory = Trajectory::Hold {
+            at: Point3::new(0.4, 0.0, 0.6),
+        };
+        let mut controller =
+            Controller::new(self.chain.clone(), ControllerConfig::default(), trajectory).unwrap();
+        controller.step(0.0, &Q0, &ObstacleSet::new(&[])).unwrap();
+        controller
+    }
+}
+
 #[test]
 fn every_per_tick_topic_has_one_message_per_tick_and_static_topics_one() {
     let path = out_path("counts");
@@ -731,21 +777,8 @@ fn metadata_holds_the_setup_and_how_the_run_ended() {
 #[test]
 fn a_recorder_dropped_without_finish_leaves_a_finished_readable_file() {
     let path = out_path("dropped");
-    let urdf_text = std::fs::read_to_string(urdf_path()).unwrap();
-    let robot = kinematics::parse_urdf(&urdf_text).unwrap();
-    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
-    let setup = RecordingSetup {
-        robot: &robot,
-        urdf_text: &urdf_text,
-        chain: &chain,
-        obstacles: &[],
-        path: &[],
-        critical: 0.1,
-        dangerous: 0.2,
-        scene_text: "",
-        metadata: &[],
-        start_offset_ns: OFFSET_NS,
-    };
+    let bare = Bare::load();
+    let setup = bare.setup();
     drop(Recorder::create(&path, &setup).unwrap());
     let bytes = std::fs::read(&path).unwrap();
     assert!(mcap::Summary::read(&bytes).unwrap().is_some());
@@ -756,28 +789,10 @@ fn a_recorder_dropped_without_finish_leaves_a_finished_readable_file() {
 #[test]
 fn log_tick_rejects_time_going_backwards_and_wrong_lengths() {
     let path = out_path("errors");
-    let urdf_text = std::fs::read_to_string(urdf_path()).unwrap();
-    let robot = kinematics::parse_urdf(&urdf_text).unwrap();
-    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
-    let trajectory = Trajectory::Hold {
-        at: Point3::new(0.4, 0.0, 0.6),
-    };
-    let mut controller =
-        Controller::new(chain.clone(), ControllerConfig::default(), trajectory).unwrap();
-    let set = ObstacleSet::new(&[]);
-    let rec = controller.step(0.0, &Q0, &set).unwrap().clone();
-    let setup = RecordingSetup {
-        robot: &robot,
-        urdf_text: &urdf_text,
-        chain: &chain,
-        obstacles: &[],
-        path: &[],
-        critical: 0.1,
-        dangerous: 0.2,
-        scene_text: "",
-        metadata: &[],
-        start_offset_ns: OFFSET_NS,
-    };
+    let bare = Bare::load();
+    let controller = bare.stepped_controller();
+    let rec = controller.record().clone();
+    let setup = bare.setup();
     let mut recorder = Recorder::create(&path, &setup).unwrap();
     static Q: [f64; 7] = Q0;
     let zeros = [0.0; 7];
@@ -857,28 +872,10 @@ fn a_write_error_is_reported_not_lost() {
         eprintln!("note: skipped: no /dev/full");
         return;
     }
-    let urdf_text = std::fs::read_to_string(urdf_path()).unwrap();
-    let robot = kinematics::parse_urdf(&urdf_text).unwrap();
-    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
-    let trajectory = Trajectory::Hold {
-        at: Point3::new(0.4, 0.0, 0.6),
-    };
-    let mut controller =
-        Controller::new(chain.clone(), ControllerConfig::default(), trajectory).unwrap();
-    let set = ObstacleSet::new(&[]);
-    let rec = controller.step(0.0, &Q0, &set).unwrap().clone();
-    let setup = RecordingSetup {
-        robot: &robot,
-        urdf_text: &urdf_text,
-        chain: &chain,
-        obstacles: &[],
-        path: &[],
-        critical: 0.1,
-        dangerous: 0.2,
-        scene_text: "",
-        metadata: &[],
-        start_offset_ns: OFFSET_NS,
-    };
+    let bare = Bare::load();
+    let controller = bare.stepped_controller();
+    let rec = controller.record().clone();
+    let setup = bare.setup();
     for background in [false, true] {
         let options = RecordOptions {
             background,
