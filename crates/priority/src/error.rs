@@ -45,6 +45,8 @@ pub enum PriorityError {
     BadPermutation,
     #[error("task index {index} out of range for {len} tasks")]
     TaskIndex { index: usize, len: usize },
+    #[error("variable index {index} out of range for n = {n}")]
+    VariableIndex { index: usize, n: usize },
     #[error(
         "damping: sigma_threshold = {sigma_threshold} and lambda_max = {lambda_max} must be finite and >= 0"
     )]

@@ -58,7 +58,8 @@ impl Solution {
     pub fn x(&self) -> DVectorView<'_, f64> {
         self.x.rows(0, self.x.len())
     }
-    /// `||A_k x - b_k||` for every task, in stack order.
+    /// `||A_k x - b_k||` for every task, in stack order; empty when the solver was built
+    /// [`Solver::with_residuals`]`(false)`.
     pub fn residuals(&self) -> &[f64] {
         &self.residuals
     }
@@ -128,6 +129,7 @@ pub struct Solver {
     max_rows: usize,
     max_tasks: usize,
     rank_rtol: f64,
+    residuals: bool,
     pub(crate) ws: Workspace,
     pub(crate) sol: Solution,
 }
@@ -175,6 +177,7 @@ impl Solver {
             max_rows,
             max_tasks,
             rank_rtol: RANK_RTOL,
+            residuals: true,
             ws,
             sol,
         }
@@ -183,6 +186,14 @@ impl Solver {
     /// Sets the relative rank tolerance (default [`RANK_RTOL`]).
     pub fn with_rank_tolerance(mut self, rtol: f64) -> Solver {
         self.rank_rtol = rtol;
+        self
+    }
+
+    /// Whether [`Solver::solve`] computes [`Solution::residuals`] (default true). A caller that
+    /// changes x after the solve (a controller that saturates or scales the command) computes
+    /// its own and can skip this pass.
+    pub fn with_residuals(mut self, on: bool) -> Solver {
+        self.residuals = on;
         self
     }
 
@@ -222,7 +233,11 @@ impl Solver {
             }
         }
         sol.has_f = kind == SolverKind::Tpm;
-        residuals(stack, sol, &mut self.ws.t1);
+        if self.residuals {
+            residuals(stack, sol, &mut self.ws.t1);
+        } else {
+            sol.residuals.clear();
+        }
         Ok(&self.sol)
     }
 

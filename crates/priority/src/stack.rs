@@ -162,12 +162,61 @@ impl Stack {
         self.check_room(m)?;
         let r0 = self.rows();
         self.starts.push(r0 + m);
-        let n = self.n;
-        let mut a_k = self.a.view_mut((r0, 0), (m, n));
-        a_k.fill(0.0);
-        let mut b_k = self.b.rows_mut(r0, m);
-        b_k.fill(0.0);
-        Ok((a_k, b_k))
+        let (n, ld) = (self.n, self.max_rows());
+        let data = self.a.as_mut_slice();
+        for c in 0..n {
+            data[c * ld + r0..c * ld + r0 + m].fill(0.0);
+        }
+        self.b.as_mut_slice()[r0..r0 + m].fill(0.0);
+        Ok((self.a.view_mut((r0, 0), (m, n)), self.b.rows_mut(r0, m)))
+    }
+
+    /// Appends a task of `b.len()` rows from `a`, its rows one after another (row-major,
+    /// `b.len() * n` entries). The entries are checked for finiteness when the stack is solved.
+    pub fn push_row_major(&mut self, a: &[f64], b: &[f64]) -> Result<(), PriorityError> {
+        let (n, m, task) = (self.n, b.len(), self.len());
+        if n == 0 || a.len() != m * n {
+            return Err(PriorityError::WrongRowLength {
+                task,
+                row: 0,
+                expected: m * n,
+                found: a.len(),
+            });
+        }
+        self.check_room(m).map_err(|e| match e {
+            PriorityError::EmptyTask { .. } => PriorityError::EmptyTask { task },
+            e => e,
+        })?;
+        let (r0, ld) = (self.rows(), self.max_rows());
+        self.starts.push(r0 + m);
+        let data = self.a.as_mut_slice();
+        for (r, row) in a.chunks_exact(n).enumerate() {
+            for (c, &v) in row.iter().enumerate() {
+                data[c * ld + r0 + r] = v;
+            }
+        }
+        self.b.as_mut_slice()[r0..r0 + m].copy_from_slice(b);
+        Ok(())
+    }
+
+    /// Substitutes the known value `x_j = value` into every task: `b -= A e_j value`, then
+    /// column j of A is zeroed, so the solvers leave `x_j = 0` and spend the other joints on
+    /// the tasks. Used to hold a joint at a limit; substituting twice for the same j is a no-op
+    /// the second time (the column is already zero).
+    pub fn fix_variable(&mut self, j: usize, value: f64) -> Result<(), PriorityError> {
+        if j >= self.n {
+            return Err(PriorityError::VariableIndex {
+                index: j,
+                n: self.n,
+            });
+        }
+        let (m, ld) = (self.rows(), self.max_rows());
+        let col = &mut self.a.as_mut_slice()[j * ld..j * ld + m];
+        for (bi, aij) in self.b.as_mut_slice()[..m].iter_mut().zip(col.iter_mut()) {
+            *bi -= *aij * value;
+            *aij = 0.0;
+        }
+        Ok(())
     }
 
     /// Reorders the tasks: new task `i` is old task `order[i]`.
@@ -306,6 +355,51 @@ mod tests {
         assert_eq!(s.task_b(1).as_slice(), &[40.0]);
         assert!(s.remove(3).is_err());
         assert!(s.insert(4, dmatrix![1.0, 1.0].as_view(), &[1.0]).is_err());
+    }
+
+    #[test]
+    fn push_row_major_matches_push_of_the_same_matrix() {
+        let mut by_view = Stack::new(2, 6, 4);
+        by_view
+            .push(dmatrix![3.0, 4.0; 5.0, 6.0].as_view(), &[20.0, 21.0])
+            .unwrap();
+        let mut by_rows = Stack::new(2, 6, 4);
+        by_rows
+            .push_row_major(&[3.0, 4.0, 5.0, 6.0], &[20.0, 21.0])
+            .unwrap();
+        assert_eq!(by_rows.task_a(0), by_view.task_a(0));
+        assert_eq!(by_rows.b(), by_view.b());
+        assert!(matches!(
+            by_rows.push_row_major(&[1.0, 2.0, 3.0], &[1.0]),
+            Err(PriorityError::WrongRowLength {
+                task: 1,
+                expected: 2,
+                found: 3,
+                ..
+            })
+        ));
+        assert!(matches!(
+            by_rows.push_row_major(&[], &[]),
+            Err(PriorityError::EmptyTask { task: 1 })
+        ));
+        assert!(matches!(
+            by_rows.push_row_major(&[0.0; 10], &[0.0; 5]),
+            Err(PriorityError::CapacityExceeded { .. })
+        ));
+    }
+
+    #[test]
+    fn fix_variable_moves_the_known_joint_into_b() {
+        let mut s = three_tasks();
+        s.fix_variable(1, 0.5).unwrap();
+        assert_eq!(s.a(), dmatrix![1.0, 0.0; 3.0, 0.0; 5.0, 0.0; 7.0, 0.0]);
+        assert_eq!(s.b().as_slice(), &[9.0, 18.0, 18.0, 26.0]);
+        s.fix_variable(1, 0.5).unwrap();
+        assert_eq!(s.b().as_slice(), &[9.0, 18.0, 18.0, 26.0]);
+        assert!(matches!(
+            s.fix_variable(2, 1.0),
+            Err(PriorityError::VariableIndex { index: 2, n: 2 })
+        ));
     }
 
     #[test]

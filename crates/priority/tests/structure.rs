@@ -127,3 +127,31 @@ fn dependency_block_holds_the_combination_coefficients() {
         assert_eq!(sol.states()[2], TaskState::Dependent);
     }
 }
+
+#[test]
+fn residuals_are_the_task_norms_of_a_x_minus_b_and_can_be_skipped() {
+    let mut rng = Rng::new(9);
+    for kind in [Kind::Conflicting, Kind::SeveralDependent] {
+        for _ in 0..50 {
+            let (n, dims) = shape(&mut rng, kind);
+            let (a, b) = matrices(&mut rng, kind, n, &dims);
+            let stack = to_stack(&a, &b, &dims);
+            let damping = Damping::default();
+            let mut with = Solver::new(n, stack.rows(), stack.len());
+            let mut without = Solver::new(n, stack.rows(), stack.len()).with_residuals(false);
+            for solver_kind in [SolverKind::Tpm, SolverKind::SicilianoSlotine] {
+                let sol = with.solve(solver_kind, &stack, &damping).unwrap();
+                let x = sol.x().clone_owned();
+                let e = &a * &x - &b;
+                for k in 0..dims.len() {
+                    let r = stack.task_rows(k);
+                    let expected = e.rows(r.start, r.len()).norm();
+                    assert!((sol.residuals()[k] - expected).abs() <= 1e-12 * (1.0 + expected));
+                }
+                let skipped = without.solve(solver_kind, &stack, &damping).unwrap();
+                assert!(skipped.residuals().is_empty());
+                assert_eq!(skipped.x().as_slice(), x.as_slice());
+            }
+        }
+    }
+}
