@@ -5,23 +5,39 @@
 use nalgebra::DMatrix;
 use priority::{Damping, Solver, SolverKind, Stack};
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Only the measuring thread counts: libtest's own threads allocate when they like.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn note() {
+    if COUNTING.with(Cell::get) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        note();
         unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(ptr, layout, new_size) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
 
@@ -79,6 +95,7 @@ fn solve_and_stack_edits_allocate_nothing_after_the_first_call() {
             }
         }
         // The counter works: one box, one allocation.
+        COUNTING.with(|c| c.set(true));
         let before = ALLOCATIONS.load(Ordering::SeqCst);
         drop(std::hint::black_box(Box::new(1.0)));
         assert_eq!(ALLOCATIONS.load(Ordering::SeqCst) - before, 1);
@@ -106,6 +123,7 @@ fn solve_and_stack_edits_allocate_nothing_after_the_first_call() {
             }
         }
         let after = ALLOCATIONS.load(Ordering::SeqCst);
+        COUNTING.with(|c| c.set(false));
         assert!(checksum.is_finite());
         assert_eq!(
             after - before,
