@@ -49,8 +49,11 @@ pub struct Controller {
     // Per-tick workspace.
     jacobian: Matrix3xX<f64>,
     jacobian_cos: RowDVector<f64>,
-    task_a: Vec<DMatrix<f64>>,
-    task_b: Vec<[f64; 3]>,
+    /// Every task's rows of A, one after another (row-major, n entries a row), in task-index
+    /// order: the end-effector's 3 rows, then one row per task (see [`task_rows`]).
+    rows_a: Vec<f64>,
+    /// The targets b, one per row of `rows_a`.
+    rows_b: Vec<f64>,
     eta: Vec<Vector3<f64>>,
     candidates: Vec<Candidate>,
     previous_order: Vec<usize>,
@@ -208,8 +211,7 @@ impl Controller {
             .collect::<Vec<_>>();
 
         let n_tasks = FIRST_CP + points.len();
-        let dims = |task: usize| if task == EE_TASK { 3 } else { 1 };
-        let max_rows = 3 + 1 + points.len();
+        let max_rows = task_rows(n_tasks - 1).end;
         let mut tasks = Vec::with_capacity(n_tasks);
         tasks.push(task_record("end_effector", TaskKind::EndEffector, 3));
         tasks.push(task_record("elevation", TaskKind::Elevation, 1));
@@ -243,8 +245,8 @@ impl Controller {
             data: KinematicsData::new(&chain),
             jacobian: Matrix3xX::zeros(n),
             jacobian_cos: RowDVector::zeros(n),
-            task_a: (0..n_tasks).map(|k| DMatrix::zeros(dims(k), n)).collect(),
-            task_b: vec![[0.0; 3]; n_tasks],
+            rows_a: vec![0.0; max_rows * n],
+            rows_b: vec![0.0; max_rows],
             eta: vec![Vector3::z(); 1 + points.len()],
             candidates: Vec::with_capacity(n_tasks),
             previous_order: Vec::with_capacity(n_tasks),
@@ -252,7 +254,7 @@ impl Controller {
             x: DVector::zeros(n),
             ticks: 0,
             stack: Stack::new(n, max_rows, n_tasks),
-            solver: Solver::new(n, max_rows, n_tasks),
+            solver: Solver::new(n, max_rows, n_tasks).with_residuals(false),
             ee_offset: Vector3::from(config.ee_offset),
             ee_frame,
             elevation_from,
@@ -324,14 +326,18 @@ impl Controller {
             &self.ee_offset,
             &mut self.jacobian,
         );
-        self.task_a[EE_TASK].copy_from(&self.jacobian);
+        for (r, row) in self.rows_a[..3 * n].chunks_exact_mut(n).enumerate() {
+            for (a, col) in row.iter_mut().zip(self.jacobian.column_iter()) {
+                *a = col[r];
+            }
+        }
         let (r_d, rdot_d) = self.trajectory.sample(t);
         let (near, rdot_o) =
             nearest_with_repulsion(obstacles, &p_ee, &cfg.repulsion_ee, self.eta[0]);
         self.eta[0] = away_direction(&p_ee, &near, self.eta[0]);
         let e1 = r_d - p_ee;
         let b1 = rdot_d + rdot_o + e1 * cfg.kp_ee;
-        self.task_b[EE_TASK] = [b1.x, b1.y, b1.z];
+        self.rows_b[..3].copy_from_slice(b1.as_slice());
         update_point(&mut rec.points[0], p_ee, &near, &thresholds);
         rec.ee_position = p_ee;
         rec.ee_desired = r_d;
@@ -363,10 +369,14 @@ impl Controller {
             ElevationMode::CosPhi => (1.0, cfg.kp_elevation * (1.0 - elev.cos_phi)),
             ElevationMode::Literal => (1.0, cfg.kp_elevation * (0.0 - phi)),
         };
-        for j in 0..n {
-            self.task_a[ELEVATION_TASK][(0, j)] = scale * self.jacobian_cos[j];
+        let row = task_rows(ELEVATION_TASK).start;
+        for (a, jc) in self.rows_a[row * n..(row + 1) * n]
+            .iter_mut()
+            .zip(self.jacobian_cos.iter())
+        {
+            *a = scale * jc;
         }
-        self.task_b[ELEVATION_TASK][0] = b2;
+        self.rows_b[row] = b2;
         rec.elevation = phi;
         rec.tasks[ELEVATION_TASK].error = phi;
         rec.tasks[ELEVATION_TASK].cost = cfg.dangerous + 1.0; // §3.1
@@ -375,22 +385,17 @@ impl Controller {
         // Collision tasks: eta^T J_i q_dot = v(P_c, O) (eq. 10).
         for (i, cp) in self.points.iter().enumerate() {
             let task = FIRST_CP + i;
-            let (offset, near) = match cp.to {
-                None => (
-                    cp.from,
-                    nearest(
-                        obstacles,
-                        &point_world(&self.chain, &self.data, cp.frame, &cp.from),
-                    ),
-                ),
+            let from = point_world(&self.chain, &self.data, cp.frame, &cp.from);
+            let (offset, p, near) = match cp.to {
+                None => (cp.from, from, nearest(obstacles, &from)),
                 Some(to) => {
-                    let a = point_world(&self.chain, &self.data, cp.frame, &cp.from);
                     let b = point_world(&self.chain, &self.data, cp.frame, &to);
-                    let (s, near) = nearest_on_segment(obstacles, &a, &b);
-                    (cp.from + (to - cp.from) * s, near)
+                    let (s, near) = nearest_on_segment(obstacles, &from, &b);
+                    let offset = cp.from + (to - cp.from) * s;
+                    let p = point_world(&self.chain, &self.data, cp.frame, &offset);
+                    (offset, p, near)
                 }
             };
-            let p = point_world(&self.chain, &self.data, cp.frame, &offset);
             point_jacobian(
                 &self.chain,
                 &self.data,
@@ -400,10 +405,14 @@ impl Controller {
             );
             self.eta[1 + i] = away_direction(&p, &near, self.eta[1 + i]);
             let eta = self.eta[1 + i];
-            for j in 0..n {
-                self.task_a[task][(0, j)] = eta.dot(&self.jacobian.column(j));
+            let row = task_rows(task).start;
+            for (a, col) in self.rows_a[row * n..(row + 1) * n]
+                .iter_mut()
+                .zip(self.jacobian.column_iter())
+            {
+                *a = eta.dot(&col);
             }
-            self.task_b[task][0] = if near.index.is_some() {
+            self.rows_b[row] = if near.index.is_some() {
                 cfg.repulsion_cp.gain(near.distance)
             } else {
                 0.0
@@ -443,27 +452,19 @@ impl Controller {
         self.previous_order.extend_from_slice(&rec.order);
 
         // Solve, then keep every joint inside its position limits by saturating the offending
-        // joint at its bound and solving again for the others (at most n times).
+        // joint at its bound, substituting it into the stack and solving again for the others
+        // (at most n times).
         self.fixed.iter_mut().for_each(|f| *f = None);
+        self.stack.clear();
+        for &task in rec.order.iter() {
+            let rows = task_rows(task);
+            self.stack.push_row_major(
+                &self.rows_a[rows.start * n..rows.end * n],
+                &self.rows_b[rows],
+            )?;
+        }
         let mut first = true;
         loop {
-            self.stack.clear();
-            for &task in rec.order.iter() {
-                let a = &self.task_a[task];
-                let (mut a_k, mut b_k) = self.stack.push_rows(a.nrows())?;
-                a_k.copy_from(a);
-                for r in 0..a.nrows() {
-                    b_k[r] = self.task_b[task][r];
-                }
-                for (j, fixed) in self.fixed.iter().enumerate() {
-                    if let Some(v) = fixed {
-                        for r in 0..a.nrows() {
-                            b_k[r] -= a_k[(r, j)] * v;
-                            a_k[(r, j)] = 0.0;
-                        }
-                    }
-                }
-            }
             let solution = self.solver.solve(cfg.solver, &self.stack, &cfg.damping)?;
             self.x.copy_from(&solution.x());
             for (j, fixed) in self.fixed.iter().enumerate() {
@@ -474,27 +475,6 @@ impl Controller {
             if first {
                 rec.qdot_solver.copy_from(&self.x);
                 first = false;
-            }
-            // Record F and the task states of this solve (the last one is the one sent).
-            match solution.f() {
-                Some(f) => {
-                    rec.f_rows = f.nrows();
-                    rec.f_storage
-                        .view_mut((0, 0), (f.nrows(), f.ncols()))
-                        .copy_from(&f);
-                }
-                None => rec.f_rows = 0,
-            }
-            for tr in rec.tasks.iter_mut() {
-                tr.in_stack = false;
-                tr.rank = None;
-                tr.state = None;
-            }
-            for (rank, &task) in rec.order.iter().enumerate() {
-                let tr = &mut rec.tasks[task];
-                tr.in_stack = true;
-                tr.rank = Some(rank);
-                tr.state = solution.states().get(rank).copied();
             }
             let mut worst: Option<(usize, f64, f64)> = None;
             for (j, b) in self.joints.iter().enumerate() {
@@ -516,12 +496,37 @@ impl Controller {
                 }
             }
             match worst {
-                Some((j, _, bound)) => self.fixed[j] = Some(bound),
+                Some((j, _, bound)) => {
+                    self.fixed[j] = Some(bound);
+                    self.stack.fix_variable(j, bound)?;
+                }
                 None => break,
             }
         }
         for (j, f) in self.fixed.iter().enumerate() {
             rec.position_limited[j] = f.is_some();
+        }
+        // F and the task states of the last solve, the one sent.
+        let solution = self.solver.solution();
+        match solution.f() {
+            Some(f) => {
+                rec.f_rows = f.nrows();
+                rec.f_storage
+                    .view_mut((0, 0), (f.nrows(), f.ncols()))
+                    .copy_from(&f);
+            }
+            None => rec.f_rows = 0,
+        }
+        for tr in rec.tasks.iter_mut() {
+            tr.in_stack = false;
+            tr.rank = None;
+            tr.state = None;
+        }
+        for (rank, &task) in rec.order.iter().enumerate() {
+            let tr = &mut rec.tasks[task];
+            tr.in_stack = true;
+            tr.rank = Some(rank);
+            tr.state = solution.states().get(rank).copied();
         }
 
         // Velocity limits: scale the whole command down, direction kept.
@@ -537,16 +542,28 @@ impl Controller {
         rec.qdot_cmd *= scale;
 
         // Residuals of the command actually sent, for every task.
+        let qdot = rec.qdot_cmd.as_slice();
         for (task, tr) in rec.tasks.iter_mut().enumerate() {
-            let a = &self.task_a[task];
-            let mut sq = 0.0;
-            for r in 0..a.nrows() {
-                let row: f64 = (0..n).map(|j| a[(r, j)] * rec.qdot_cmd[j]).sum();
-                sq += (row - self.task_b[task][r]).powi(2);
-            }
+            let rows = task_rows(task);
+            let a = self.rows_a[rows.start * n..rows.end * n].chunks_exact(n);
+            let sq: f64 = a
+                .zip(&self.rows_b[rows])
+                .map(|(row, b)| {
+                    let ax: f64 = row.iter().zip(qdot).map(|(a, v)| a * v).sum();
+                    (ax - b).powi(2)
+                })
+                .sum();
             tr.residual = sq.sqrt();
         }
         Ok(&self.record)
+    }
+}
+
+/// Rows of task `task` in `rows_a`: the end-effector's 3, then one each.
+fn task_rows(task: usize) -> std::ops::Range<usize> {
+    match task {
+        EE_TASK => 0..3,
+        k => k + 2..k + 3,
     }
 }
 
