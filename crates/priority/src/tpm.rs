@@ -43,20 +43,24 @@ pub(crate) fn solve(
     // x = Q E^T b
     let x = sol.x.as_mut_slice();
     x.fill(0.0);
-    for i in 0..m {
-        let wi = ws.w[i];
+    for (&wi, qi) in ws.w[..m].iter().zip(ws.q.chunks_exact(n)) {
         if wi != 0.0 {
-            for (xc, qc) in x.iter_mut().zip(&ws.q[i * n..(i + 1) * n]) {
+            for (xc, qc) in x.iter_mut().zip(qi) {
                 *xc += wi * qc;
             }
         }
     }
     // F = G^T
     let mr = ws.mr;
-    let f = sol.f.as_mut_slice();
-    for c in 0..m {
-        for r in 0..m {
-            f[c * mr + r] = ws.g[r * mr + c];
+    for (c, f_col) in sol
+        .f
+        .as_mut_slice()
+        .chunks_exact_mut(mr)
+        .take(m)
+        .enumerate()
+    {
+        for (f, g_col) in f_col[..m].iter_mut().zip(ws.g.chunks_exact(mr)) {
+            *f = g_col[c];
         }
     }
 }
@@ -71,10 +75,9 @@ fn qr(stack: &Stack, cut: f64, ws: &mut Workspace) {
     let mr = ws.mr;
     let (a, _) = stack.raw();
     let lda = stack.max_rows();
-    for i in 0..m {
-        let col = &mut ws.q[i * n..(i + 1) * n];
-        for c in 0..n {
-            col[c] = a[c * lda + i];
+    for (c, a_col) in a.chunks_exact(lda).take(n).enumerate() {
+        for (q_col, &v) in ws.q.chunks_exact_mut(n).zip(&a_col[..m]) {
+            q_col[c] = v;
         }
     }
     for i in 0..m {
@@ -89,15 +92,15 @@ fn qr(stack: &Stack, cut: f64, ws: &mut Workspace) {
                 // Classical Gram–Schmidt: all coefficients from the same v (independent dot
                 // products), then one update. Dependent q_j are zero and drop out.
                 let coef = &mut ws.t1[..i];
-                for (j, c) in coef.iter_mut().enumerate() {
-                    *c = dot(&done[j * n..(j + 1) * n], qi);
+                for (c, qj) in coef.iter_mut().zip(done.chunks_exact(n)) {
+                    *c = dot(qj, qi);
                 }
-                for (j, &c) in coef.iter().enumerate() {
+                for ((&c, qj), r) in coef.iter().zip(done.chunks_exact(n)).zip(rcol.iter_mut()) {
                     if c != 0.0 {
-                        for (v, q) in qi.iter_mut().zip(&done[j * n..(j + 1) * n]) {
+                        for (v, q) in qi.iter_mut().zip(qj) {
                             *v -= c * q;
                         }
-                        rcol[j] += c;
+                        *r += c;
                     }
                 }
                 after = norm(qi);
