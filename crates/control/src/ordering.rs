@@ -66,11 +66,13 @@ pub struct Candidate {
 pub fn reorder(candidates: &[Candidate], previous: &[usize], band: f64, order: &mut Vec<usize>) {
     order.clear();
     order.extend(candidates.iter().filter(|c| c.in_stack).map(|c| c.task));
-    let candidate = |task: usize| {
-        candidates
+    // Candidates are usually listed by task index (the controller does so): look there first.
+    let candidate = |task: usize| match candidates.get(task) {
+        Some(c) if c.task == task => c,
+        _ => candidates
             .iter()
             .find(|c| c.task == task)
-            .expect("task comes from candidates")
+            .expect("task comes from candidates"),
     };
     let group = |task: usize| {
         let c = candidate(task);

@@ -24,9 +24,10 @@ use crate::{Damping, Stack};
 
 /// Fraction of a column's norm below which Gram–Schmidt orthogonalizes a second time
 /// ("twice is enough", with Rutishauser's factor 10: a pass that cancels less than that
-/// leaves the new column orthogonal to the others to about 10 eps). Every dependent column,
-/// whose norm cancels to rounding, gets the second pass. (1/sqrt 2, the DGKS value, costs a
-/// second pass on most columns of a 6-row stack on 7 joints, for no change in the tests.)
+/// leaves the new column orthogonal to the others to about 10 eps). A column whose remainder
+/// is already at or below the rank cut after the first pass is dependent and skips the second.
+/// (1/sqrt 2, the DGKS value, costs a second pass on most columns of a 6-row stack on 7
+/// joints, for no change in the tests.)
 const REORTHOGONALIZE: f64 = 0.1;
 
 pub(crate) fn solve(
@@ -104,7 +105,8 @@ fn qr(stack: &Stack, cut: f64, ws: &mut Workspace) {
                     }
                 }
                 after = norm(qi);
-                if after > REORTHOGONALIZE * before {
+                // A second pass only lowers the norm: a column at or below `cut` is dependent.
+                if after > REORTHOGONALIZE * before || after <= cut {
                     break;
                 }
                 before = after;
