@@ -327,7 +327,7 @@ impl Controller {
             &mut self.jacobian,
         );
         for (r, row) in self.rows_a[..3 * n].chunks_exact_mut(n).enumerate() {
-            for (a, col) in row.iter_mut().zip(self.jacobian.column_iter()) {
+            for (a, col) in row.iter_mut().zip(self.jacobian.as_slice().chunks_exact(3)) {
                 *a = col[r];
             }
         }
@@ -372,7 +372,7 @@ impl Controller {
         let row = task_rows(ELEVATION_TASK).start;
         for (a, jc) in self.rows_a[row * n..(row + 1) * n]
             .iter_mut()
-            .zip(self.jacobian_cos.iter())
+            .zip(self.jacobian_cos.as_slice())
         {
             *a = scale * jc;
         }
@@ -408,9 +408,9 @@ impl Controller {
             let row = task_rows(task).start;
             for (a, col) in self.rows_a[row * n..(row + 1) * n]
                 .iter_mut()
-                .zip(self.jacobian.column_iter())
+                .zip(self.jacobian.as_slice().chunks_exact(3))
             {
-                *a = eta.dot(&col);
+                *a = eta.x * col[0] + eta.y * col[1] + eta.z * col[2];
             }
             self.rows_b[row] = if near.index.is_some() {
                 cfg.repulsion_cp.gain(near.distance)
@@ -466,14 +466,18 @@ impl Controller {
         let mut first = true;
         loop {
             let solution = self.solver.solve(cfg.solver, &self.stack, &cfg.damping)?;
-            self.x.copy_from(&solution.x());
+            self.x
+                .as_mut_slice()
+                .copy_from_slice(solution.x().as_slice());
             for (j, fixed) in self.fixed.iter().enumerate() {
                 if let Some(v) = fixed {
                     self.x[j] = *v;
                 }
             }
             if first {
-                rec.qdot_solver.copy_from(&self.x);
+                rec.qdot_solver
+                    .as_mut_slice()
+                    .copy_from_slice(self.x.as_slice());
                 first = false;
             }
             let mut worst: Option<(usize, f64, f64)> = None;
@@ -510,10 +514,12 @@ impl Controller {
         let solution = self.solver.solution();
         match solution.f() {
             Some(f) => {
-                rec.f_rows = f.nrows();
-                rec.f_storage
-                    .view_mut((0, 0), (f.nrows(), f.ncols()))
-                    .copy_from(&f);
+                let (m, ld) = (f.nrows(), rec.f_storage.nrows());
+                rec.f_rows = m;
+                let dst = rec.f_storage.as_mut_slice().chunks_exact_mut(ld);
+                for (dst, src) in dst.zip(f.column_iter()) {
+                    dst[..m].copy_from_slice(src.as_slice());
+                }
             }
             None => rec.f_rows = 0,
         }
@@ -538,8 +544,14 @@ impl Controller {
             }
         }
         rec.velocity_scale = scale;
-        rec.qdot_cmd.copy_from(&self.x);
-        rec.qdot_cmd *= scale;
+        for (cmd, x) in rec
+            .qdot_cmd
+            .as_mut_slice()
+            .iter_mut()
+            .zip(self.x.as_slice())
+        {
+            *cmd = x * scale;
+        }
 
         // Residuals of the command actually sent, for every task.
         let qdot = rec.qdot_cmd.as_slice();

@@ -37,10 +37,15 @@ pub(crate) fn solve(
     ws: &mut Workspace,
     sol: &mut Solution,
 ) {
+    // The common arm sizes get loops of constant length, which the compiler unrolls.
+    match stack.n() {
+        6 => qr::<6>(stack, cut, ws),
+        7 => qr::<7>(stack, cut, ws),
+        _ => qr::<0>(stack, cut, ws),
+    }
+    eliminate(stack, damping, cut, ws, sol);
     let n = stack.n();
     let m = stack.rows();
-    qr(stack, cut, ws);
-    eliminate(stack, damping, cut, ws, sol);
     // x = Q E^T b
     let x = sol.x.as_mut_slice();
     x.fill(0.0);
@@ -69,9 +74,11 @@ pub(crate) fn solve(
 /// Classical Gram–Schmidt with selective re-orthogonalization on the columns of `A^T`, in stack
 /// order: `A^T = Q R`, R upper triangular (m x m), written into `ws.g` where the elimination
 /// works on it in place. A column whose remainder has norm at most
-/// `cut` is dependent: zero Q column and zero R row.
-fn qr(stack: &Stack, cut: f64, ws: &mut Workspace) {
-    let n = stack.n();
+/// `cut` is dependent: zero Q column and zero R row. `N` is n when it is known at compile time,
+/// 0 when it is not (the same code, the same arithmetic in the same order).
+fn qr<const N: usize>(stack: &Stack, cut: f64, ws: &mut Workspace) {
+    debug_assert!(N == 0 || N == stack.n());
+    let n = if N > 0 { N } else { stack.n() };
     let m = stack.rows();
     let mr = ws.mr;
     let (a, _) = stack.raw();
@@ -297,4 +304,49 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 #[inline]
 fn norm(a: &[f64]) -> f64 {
     dot(a, a).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Solver;
+
+    /// The unrolled QR for n = 6 and 7 does the generic one's arithmetic: bit-identical Q, R
+    /// and dependency flags, on stacks with a dependent and a nearly dependent row.
+    #[test]
+    fn qr_of_known_n_equals_the_generic_qr_bit_for_bit() {
+        for n in [6, 7] {
+            let mut stack = Stack::new(n, 8, 5);
+            let row = |i: usize, j: usize| ((i * 13 + j * 7) as f64 * 0.71).sin();
+            for (k, m) in [3, 1, 1, 2].into_iter().enumerate() {
+                let (mut a, _) = stack.push_rows(m).unwrap();
+                for r in 0..m {
+                    for j in 0..n {
+                        a[(r, j)] = match (k, r) {
+                            (2, 0) => 0.5 * row(0, j) - 2.0 * row(3, j),
+                            (3, 1) => row(1, j) + 1e-9 * row(9, j),
+                            _ => row(4 * k + r, j),
+                        };
+                    }
+                }
+            }
+            let cut = crate::RANK_RTOL * 3.0;
+            let ws_of = |f: fn(&Stack, f64, &mut Workspace)| {
+                let mut solver = Solver::new(n, 8, 5);
+                f(&stack, cut, &mut solver.ws);
+                solver.ws
+            };
+            let (fixed, generic) = match n {
+                6 => (ws_of(qr::<6>), ws_of(qr::<0>)),
+                _ => (ws_of(qr::<7>), ws_of(qr::<0>)),
+            };
+            assert_eq!(fixed.q, generic.q);
+            assert_eq!(fixed.g, generic.g);
+            assert_eq!(fixed.dependent, generic.dependent);
+            assert!(
+                generic.dependent[4],
+                "row 4 is a combination of rows 0 and 3"
+            );
+        }
+    }
 }
