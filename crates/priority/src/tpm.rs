@@ -93,9 +93,12 @@ fn qr<const N: usize>(stack: &Stack, cut: f64, ws: &mut Workspace) {
         rcol.fill(0.0);
         let (done, rest) = ws.q.split_at_mut(i * n);
         let qi = &mut rest[..n];
-        let mut before = norm(qi);
+        // Squared norms: rows of A have finite squared norms (checked), so these cannot
+        // overflow, and one square root per column is left.
+        let cut2 = cut * cut;
+        let mut before = dot(qi, qi);
         let mut after = before;
-        if before > cut {
+        if i > 0 && before > cut2 {
             for _pass in 0..2 {
                 // Classical Gram–Schmidt: all coefficients from the same v (independent dot
                 // products), then one update. Dependent q_j are zero and drop out.
@@ -111,15 +114,16 @@ fn qr<const N: usize>(stack: &Stack, cut: f64, ws: &mut Workspace) {
                         *r += c;
                     }
                 }
-                after = norm(qi);
+                after = dot(qi, qi);
                 // A second pass only lowers the norm: a column at or below `cut` is dependent.
-                if after > REORTHOGONALIZE * before || after <= cut {
+                if after > REORTHOGONALIZE * REORTHOGONALIZE * before || after <= cut2 {
                     break;
                 }
                 before = after;
             }
         }
-        if after > cut {
+        if after > cut2 {
+            let after = after.sqrt();
             ws.dependent[i] = false;
             rcol[i] = after;
             let inv = 1.0 / after;
@@ -299,11 +303,6 @@ fn well_conditioned(
 #[inline]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-#[inline]
-fn norm(a: &[f64]) -> f64 {
-    dot(a, a).sqrt()
 }
 
 #[cfg(test)]
