@@ -175,7 +175,7 @@ impl Stack {
     /// `b.len() * n` entries). The entries are checked for finiteness when the stack is solved.
     pub fn push_row_major(&mut self, a: &[f64], b: &[f64]) -> Result<(), PriorityError> {
         let (n, m, task) = (self.n, b.len(), self.len());
-        if n == 0 || a.len() != m * n {
+        if a.len() != m * n {
             return Err(PriorityError::WrongRowLength {
                 task,
                 row: 0,
@@ -385,6 +385,10 @@ mod tests {
         assert!(matches!(
             by_rows.push_row_major(&[0.0; 10], &[0.0; 5]),
             Err(PriorityError::CapacityExceeded { .. })
+        ));
+        assert!(matches!(
+            Stack::new(0, 3, 3).push_row_major(&[], &[1.0]),
+            Err(PriorityError::ZeroDof)
         ));
     }
 
