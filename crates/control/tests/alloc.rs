@@ -2,48 +2,13 @@
 
 mod common;
 
+use alloc_count::allocations_in;
 use common::{Q0, Spheres, lwr4, point_at, seed_circle};
 use control::{Controller, ControllerConfig, Policy};
 use priority::SolverKind;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Only the measuring thread counts: libtest's own threads allocate when they like.
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn note() {
-    if COUNTING.with(Cell::get) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 /// Both policies and both solvers, an obstacle beside the elbow that brings tasks in and out,
 /// and a target that drives joints into their limits: 3,000 ticks, zero allocations.
@@ -62,31 +27,22 @@ fn a_tick_allocates_nothing() {
             let dt = cfg.dt;
             let mut c = Controller::new(chain.clone(), cfg, seed_circle(&chain, &Q0)).unwrap();
             let mut q = Q0.to_vec();
-            COUNTING.with(|c| c.set(true));
-            let before = ALLOCATIONS.load(Ordering::Relaxed);
-            drop(std::hint::black_box(Box::new(1.0)));
             assert_eq!(
-                ALLOCATIONS.load(Ordering::Relaxed) - before,
+                allocations_in(|| drop(std::hint::black_box(Box::new(1.0)))),
                 1,
                 "the counter counts"
             );
-            let before = ALLOCATIONS.load(Ordering::Relaxed);
             let mut order_changes = 0;
-            for k in 0..3000 {
-                let r = c.step(k as f64 * dt, &q, &ball).unwrap();
-                order_changes += usize::from(r.order_changed);
-                for (qi, v) in q.iter_mut().zip(r.qdot_cmd.iter()) {
-                    *qi += v * dt;
+            let count = allocations_in(|| {
+                for k in 0..3000 {
+                    let r = c.step(k as f64 * dt, &q, &ball).unwrap();
+                    order_changes += usize::from(r.order_changed);
+                    for (qi, v) in q.iter_mut().zip(r.qdot_cmd.iter()) {
+                        *qi += v * dt;
+                    }
                 }
-            }
-            let after = ALLOCATIONS.load(Ordering::Relaxed);
-            COUNTING.with(|c| c.set(false));
-            assert_eq!(
-                after - before,
-                0,
-                "{solver:?} {policy:?}: {} allocations",
-                after - before
-            );
+            });
+            assert_eq!(count, 0, "{solver:?} {policy:?}: {count} allocations");
             if policy == Policy::OnDanger {
                 assert!(order_changes > 0, "the run should insert and remove tasks");
             }

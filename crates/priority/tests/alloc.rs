@@ -2,47 +2,12 @@
 //! every branch (SVD pivots, Cholesky fast path, dependent tasks, m > n), nor do the stack
 //! edits. Its own test binary, so the counting allocator sees only this test.
 
+use alloc_count::allocations_in;
 use nalgebra::DMatrix;
 use priority::{Damping, Solver, SolverKind, Stack};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Only the measuring thread counts: libtest's own threads allocate when they like.
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn note() {
-    if COUNTING.with(Cell::get) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 /// Fills a stack in place the way the controller does: clear, then push_rows per task.
 fn fill(stack: &mut Stack, dims: &[usize], phase: f64, dependent: bool) {
@@ -95,41 +60,35 @@ fn solve_and_stack_edits_allocate_nothing_after_the_first_call() {
             }
         }
         // The counter works: one box, one allocation.
-        COUNTING.with(|c| c.set(true));
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
-        drop(std::hint::black_box(Box::new(1.0)));
-        assert_eq!(ALLOCATIONS.load(Ordering::SeqCst) - before, 1);
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        assert_eq!(
+            allocations_in(|| drop(std::hint::black_box(Box::new(1.0)))),
+            1
+        );
         let mut checksum = 0.0;
-        for tick in 0..50 {
-            fill(&mut stack, dims, tick as f64 * 0.1, tick % 2 == 1);
-            for kind in [
-                SolverKind::Tpm,
-                SolverKind::SicilianoSlotine,
-                SolverKind::Pinv,
-            ] {
-                for d in &dampings {
-                    let sol = solver.solve(kind, &stack, d).unwrap();
-                    checksum += sol.x()[0] + sol.residuals()[0];
-                    if let Some(f) = sol.f() {
-                        checksum += f[(0, 0)];
+        let count = allocations_in(|| {
+            for tick in 0..50 {
+                fill(&mut stack, dims, tick as f64 * 0.1, tick % 2 == 1);
+                for kind in [
+                    SolverKind::Tpm,
+                    SolverKind::SicilianoSlotine,
+                    SolverKind::Pinv,
+                ] {
+                    for d in &dampings {
+                        let sol = solver.solve(kind, &stack, d).unwrap();
+                        checksum += sol.x()[0] + sol.residuals()[0];
+                        if let Some(f) = sol.f() {
+                            checksum += f[(0, 0)];
+                        }
                     }
                 }
+                if n == 7 {
+                    stack.permute(&[1, 0, 3, 2, 4][..dims.len()]).unwrap();
+                    stack.remove(1).unwrap();
+                    stack.insert(1, row.as_view(), &[0.5]).unwrap();
+                }
             }
-            if n == 7 {
-                stack.permute(&[1, 0, 3, 2, 4][..dims.len()]).unwrap();
-                stack.remove(1).unwrap();
-                stack.insert(1, row.as_view(), &[0.5]).unwrap();
-            }
-        }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
-        COUNTING.with(|c| c.set(false));
+        });
         assert!(checksum.is_finite());
-        assert_eq!(
-            after - before,
-            0,
-            "n = {n}, dims {dims:?}: {} allocations",
-            after - before
-        );
+        assert_eq!(count, 0, "n = {n}, dims {dims:?}: {count} allocations");
     }
 }

@@ -1,37 +1,19 @@
 //! The recorder does not allocate per tick once warm: its messages and batches are reused.
 //! What remains is the `mcap` writer's, per chunk (about 1 MiB of messages, ~350 ticks here):
 //! its per-channel message indexes grow by doubling, about 90 allocations per chunk.
-//! Its own binary: the counting allocator is global.
+//! Its own binary: the counting allocator is global. The recorder writes inline here
+//! (`background: false`), so this thread's count is the whole recorder's.
 
+use alloc_count::allocations_in;
 use control::{Controller, ControllerConfig, TimeLaw, Trajectory};
 use kinematics::{Chain, KinematicsData, forward_kinematics};
 use nalgebra::{Isometry3, Point3, Vector3};
 use sim::obstacles::{ObstacleSet, ObstacleShape, ObstacleSpec};
 use sim::{RecordOptions, Recorder, RecordingSetup, TickFrame};
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 const Q0: [f64; 7] = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
 const DT: f64 = 0.001;
@@ -100,19 +82,19 @@ fn log_tick_allocates_per_chunk_not_per_tick() {
         for (v, c) in qdot.iter_mut().zip(controller.record().qdot_cmd.iter()) {
             *v = *c;
         }
-        let before = ALLOCATIONS.load(Ordering::Relaxed);
-        recorder
-            .log_tick(&TickFrame {
-                t,
-                q: &q,
-                qdot_measured: &qdot,
-                qdot_applied: &qdot,
-                kinematics: controller.kinematics(),
-                obstacle_poses: &poses,
-                record: controller.record(),
-            })
-            .unwrap();
-        let n = ALLOCATIONS.load(Ordering::Relaxed) - before;
+        let n = allocations_in(|| {
+            recorder
+                .log_tick(&TickFrame {
+                    t,
+                    q: &q,
+                    qdot_measured: &qdot,
+                    qdot_applied: &qdot,
+                    kinematics: controller.kinematics(),
+                    obstacle_poses: &poses,
+                    record: controller.record(),
+                })
+                .unwrap()
+        });
         if k >= 10 && n > 0 {
             allocating_ticks += 1;
             allocations += n;
