@@ -284,8 +284,10 @@ pub struct ControllerConfig {
     /// Time over which a reordering (a task inserted, removed or moved) blends the old
     /// order's solution into the new one's, s; 0 switches instantly (the report's behaviour).
     pub transition: f64,
-    /// Joint centring at the lowest priority, `q_dot = -posture_gain (q - q_centre)` in what
-    /// the tasks leave free, 1/s; 0: none (the minimum-norm solution).
+    /// Joint centring below the whole stack, 1/s: [`crate::PostureTask::centering`] with this
+    /// gain as the bounded solve's rest, `q_dot = -posture_gain (q - q_centre)` in what every
+    /// task leaves free (not rows of the stack: nothing logged); 0: none (the minimum-norm
+    /// solution).
     pub posture_gain: f64,
     /// The declared stack, in base order, before the collision tasks of `control_points`;
     /// `None`: the report's stack (end-effector position, elevation) with `kp_ee`,

@@ -55,6 +55,8 @@ pub struct Controller {
     bounds: JointBox,
     /// The finite-difference acceleration of the last command (0 before the first tick).
     qddot_previous: Vec<f64>,
+    /// `posture_gain`'s joint-centering task, sent as the bounded solve's rest.
+    centring: Option<PostureTask>,
     /// The joint-centring rates of the tick; then the part of the command's change below the
     /// top task.
     rest: Vec<f64>,
@@ -483,6 +485,8 @@ impl Controller {
             motion_limits: MotionLimits::new(limits, config.limit_margin),
             bounds: JointBox::new(n),
             qddot_previous: vec![0.0; n],
+            centring: (config.posture_gain > 0.0)
+                .then(|| PostureTask::centering("posture_gain", &chain, config.posture_gain)),
             rest: vec![0.0; n],
             top: Stack::new(n, max_rows, 1),
             unbounded_lo: vec![f64::NEG_INFINITY; n],
@@ -684,19 +688,10 @@ impl Controller {
         self.motion_limits.refine(&ctx, &mut self.bounds);
         // Lowest priority, inside the bounded solve: joint centring (docs/ARCHITECTURE.md, D6: the seed
         // circle's minimum-norm rates drive joints into their limits and into line).
-        let gain = self.config.posture_gain;
-        if gain > 0.0 {
-            let p = &self.position_limits;
-            for (j, r) in self.rest.iter_mut().enumerate() {
-                let centre = 0.5 * (p.lower[j] + p.upper[j]);
-                *r = if centre.is_finite() {
-                    -gain * (q[j] - centre)
-                } else {
-                    0.0
-                };
-            }
-        }
-        let rest = (gain > 0.0).then_some(self.rest.as_slice());
+        let rest = self.centring.as_mut().map(|c| {
+            c.joint_rates(q, &mut self.rest);
+            self.rest.as_slice()
+        });
         self.sns.set_rest(rest);
         self.sns_old.set_rest(rest);
         let (lo, hi) = (&self.bounds.lower, &self.bounds.upper);
@@ -812,6 +807,8 @@ impl Controller {
                 a[(r, c)] = *v;
             }
         }
+        // The top task alone: without the joint-centring rest the transition's solve set.
+        self.sns_old.set_rest(None);
         let d_top = self
             .sns_old
             .solve(

@@ -78,52 +78,55 @@ fn pose_task_holds_the_flange_orientation_on_the_circle() {
     );
 }
 
-/// A posture task at the lowest priority never disturbs the tasks above it: at every tick of a
-/// run with it, a controller without it at the same q gives the higher tasks the same
-/// residuals up to rounding (ticks where a joint limit acted differently are skipped).
-#[test]
-fn lowest_priority_posture_does_not_disturb_the_tasks_above() {
+/// The report's stack as a declared one, with a posture task at the lowest priority if asked.
+fn report_with_posture(posture: bool) -> ControllerConfig {
+    let mut specs = vec![
+        TaskSpec::Position {
+            name: "end_effector".into(),
+            link: None,
+            offset: None,
+            kp: 4.0,
+        },
+        TaskSpec::Elevation {
+            name: "elevation".into(),
+            from: None,
+            to: None,
+            kp: 2.0,
+        },
+    ];
+    if posture {
+        specs.push(TaskSpec::Posture {
+            name: "posture".into(),
+            joints: None,
+            q: Some(vec![0.0, -0.5, 0.0, -1.2, 1.0, 0.5, 0.8]),
+            kp: 1.0,
+        });
+    }
+    ControllerConfig {
+        tasks: Some(specs),
+        policy: Policy::Always,
+        ..ControllerConfig::default()
+    }
+}
+
+/// Runs `with` on the seed circle beside a ball near the elbow and, at every tick, `without` at
+/// the same q: the worst difference of a task residual `without` has, over the ticks where no
+/// limit bent either command, with the number of such ticks and the final q of `with`.
+fn residual_difference(
+    with: ControllerConfig,
+    without: ControllerConfig,
+) -> (usize, f64, Vec<f64>) {
     let chain = lwr4();
     let elbow = common::point_at(&chain, "link_4", [0.0; 3], &Q0);
     let ball = Spheres::one([elbow.x + 0.13, elbow.y - 0.075, elbow.z - 0.15], 0.04);
-    let report = |posture: bool| {
-        let mut specs = vec![
-            TaskSpec::Position {
-                name: "end_effector".into(),
-                link: None,
-                offset: None,
-                kp: 4.0,
-            },
-            TaskSpec::Elevation {
-                name: "elevation".into(),
-                from: None,
-                to: None,
-                kp: 2.0,
-            },
-        ];
-        if posture {
-            specs.push(TaskSpec::Posture {
-                name: "posture".into(),
-                joints: None,
-                q: Some(vec![0.0, -0.5, 0.0, -1.2, 1.0, 0.5, 0.8]),
-                kp: 1.0,
-            });
-        }
-        ControllerConfig {
-            tasks: Some(specs),
-            policy: Policy::Always,
-            ..ControllerConfig::default()
-        }
-    };
     let path = seed_circle(&chain, &Q0);
-    let mut without = Controller::new(chain.clone(), report(false), path.clone()).unwrap();
-    let (mut compared, mut worst, mut moved) = (0, 0.0_f64, 0.0_f64);
-    let mut with = Controller::new(chain.clone(), report(true), seed_circle(&chain, &Q0)).unwrap();
+    let mut without = Controller::new(chain.clone(), without, path.clone()).unwrap();
+    let mut with = Controller::new(chain, with, path).unwrap();
+    let (mut compared, mut worst) = (0, 0.0_f64);
     let mut q = Q0.to_vec();
     for k in 0..9000 {
         let t = k as f64 * 1e-3;
         let a = with.step(t, &q, &ball).unwrap().clone();
-        moved = moved.max(a.task("posture").unwrap().residual);
         let b = without.step(t, &q, &ball).unwrap();
         let limited =
             a.position_limited.iter().any(|&l| l) || b.position_limited.iter().any(|&l| l);
@@ -144,14 +147,83 @@ fn lowest_priority_posture_does_not_disturb_the_tasks_above() {
             *qi += v * 1e-3;
         }
     }
+    (compared, worst, q)
+}
+
+/// A posture task at the lowest priority never disturbs the tasks above it: at every tick of a
+/// run with it, a controller without it at the same q gives the higher tasks the same
+/// residuals up to rounding (ticks where a joint limit acted differently are skipped).
+#[test]
+fn lowest_priority_posture_does_not_disturb_the_tasks_above() {
+    let (compared, worst, q) =
+        residual_difference(report_with_posture(true), report_with_posture(false));
     assert!(compared > 4000, "only {compared} ticks compared");
     assert!(
         worst < 1e-9,
         "a higher task's residual changed by {worst:e}"
     );
+    let target = [0.0, -0.5, 0.0, -1.2, 1.0, 0.5, 0.8];
+    let moved: f64 = q.iter().zip(target).map(|(a, b)| (a - b).powi(2)).sum();
     assert!(
-        moved > 1e-3,
+        moved.sqrt() > 1e-3,
         "the posture task must be unsatisfied to test anything: {moved}"
+    );
+}
+
+/// `posture_gain` (the joint-centering task as the bounded solve's rest, below the whole
+/// stack) disturbs no task either; and with the end-effector held still it moves the joints
+/// towards the middles of their ranges through the null space.
+#[test]
+fn posture_gain_centres_the_joints_in_what_the_stack_leaves_free() {
+    let centred = |gain: f64| ControllerConfig {
+        posture_gain: gain,
+        ..report_with_posture(false)
+    };
+    let (compared, worst, _) = residual_difference(centred(2.0), centred(0.0));
+    assert!(compared > 2000, "only {compared} ticks compared");
+    assert!(worst < 1e-9, "a task's residual changed by {worst:e}");
+
+    let chain = lwr4();
+    let centre: Vec<f64> = chain
+        .joints()
+        .iter()
+        .map(|j| j.limit.map_or(0.0, |l| 0.5 * (l.lower + l.upper)))
+        .collect();
+    let off_centre = |q: &[f64]| -> f64 {
+        q.iter()
+            .zip(&centre)
+            .map(|(q, c)| (q - c).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let hold = Trajectory::Hold {
+        at: common::point_at(&chain, "flange", [0.0; 3], &Q0),
+    };
+    let held = |gain: f64| {
+        let mut worst = 0.0_f64;
+        let q = closed_loop(
+            centred(gain),
+            hold.clone(),
+            &mut |_| Spheres::default(),
+            5.0,
+            |r, _| {
+                worst = worst.max(r.task("end_effector").unwrap().error);
+            },
+        );
+        (off_centre(&q), worst)
+    };
+    let (start, (with, ee_with), (without, ee_without)) = (off_centre(&Q0), held(2.0), held(0.0));
+    eprintln!(
+        "off centre: q0 {start}, 5 s held with posture_gain 2: {with} (end-effector error {ee_with:e} m), without: {without} ({ee_without:e} m)"
+    );
+    // Without it the elevation task alone moves the arm (phi -> 0), less far from the centre.
+    assert!(
+        with < 0.9 * without && with < 0.9 * start,
+        "{with} with against {without} without, {start} at q0"
+    );
+    assert!(
+        ee_with < 1e-4,
+        "centring moved the end-effector by {ee_with} m"
     );
 }
 

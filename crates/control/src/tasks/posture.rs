@@ -72,6 +72,28 @@ impl PostureTask {
     pub fn joints(&self) -> &[usize] {
         &self.joints
     }
+
+    /// The joint rates that meet the task exactly, A^+ b of its rows: q_dot_j = K (q_d,i - q_j)
+    /// at its joints (the weights cancel), 0 at the others. The controller's `posture_gain`
+    /// sends [`PostureTask::centering`]'s as the bounded solve's rest, below the whole stack
+    /// ([`priority::SnsSolver::set_rest`]). Allocates nothing.
+    pub fn joint_rates(&mut self, q: &[f64], rates: &mut [f64]) {
+        self.take_start(q);
+        rates.fill(0.0);
+        for (&j, t) in self.joints.iter().zip(&self.target) {
+            rates[j] = self.kp * (t - q[j]);
+        }
+    }
+
+    /// With no target given, the first q seen is the target.
+    fn take_start(&mut self, q: &[f64]) {
+        if !self.has_target {
+            for (t, &j) in self.target.iter_mut().zip(&self.joints) {
+                *t = q[j];
+            }
+            self.has_target = true;
+        }
+    }
 }
 
 impl Task for PostureTask {
@@ -106,12 +128,7 @@ impl Task for PostureTask {
         b: &mut [f64],
         signals: &mut [Signal],
     ) -> Evaluation {
-        if !self.has_target {
-            for (t, &j) in self.target.iter_mut().zip(&self.joints) {
-                *t = ctx.q[j];
-            }
-            self.has_target = true;
-        }
+        self.take_start(ctx.q);
         a.fill(0.0);
         let n = ctx.q.len();
         let mut sq = 0.0;
