@@ -464,7 +464,7 @@ fn scene_cases(c: &mut Corpus) {
         "q0 = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0]",
         "q0 = []",
         "q0",
-        "q0 has 0 values",
+        "q0 is empty",
     );
 
     // Non-finite values in the file.
@@ -641,8 +641,17 @@ fn scene_cases(c: &mut Corpus) {
         "dt =",
         "longer than the duration",
     );
-    let s = seed_scene().replace("dt = 0.001\n", "");
-    c.scene("missing dt", &s, Some(1), "missing field `dt`");
+    // Every scene-level key but these two has a default (tests/minimal_scene.rs).
+    let s = seed_scene().replace(&format!("robot = \"{ROOT}/robots/lwr4.urdf\"\n"), "");
+    c.scene("missing robot", &s, Some(1), "missing field `robot`");
+    let s = seed_scene();
+    let s = &s[..s.find("[trajectory]").unwrap()];
+    c.scene(
+        "missing trajectory",
+        s,
+        Some(1),
+        "missing field `trajectory`",
+    );
     c.scene("not toml", "this is not toml = = =", Some(1), "");
     c.scene("empty file", "", Some(1), "missing field");
     let mut bytes = seed_scene().into_bytes();

@@ -44,14 +44,25 @@ fn input(e: impl std::fmt::Display) -> CliError {
     CliError::input(e.to_string())
 }
 
-fn limits_of(scene: &Scene, urdf: &str, urdf_path: &Path) -> Result<Vec<LimitValues>, CliError> {
+/// The scene's joint limits, and the q0 a run of it starts from (its own or the default).
+fn limits_of(
+    scene: &Scene,
+    urdf: &str,
+    urdf_path: &Path,
+) -> Result<(Vec<LimitValues>, Vec<f64>), CliError> {
     let robot = kinematics::parse_urdf(urdf)
         .map_err(|e| CliError::input(format!("{}: {e}", urdf_path.display())))?;
     let chain = sim::scene_chain(scene, &robot).map_err(input)?;
-    joint_limits(&chain, &scene.controller.limits).map_err(|e| {
+    let limits = joint_limits(&chain, &scene.controller.limits).map_err(|e| {
         let at = scene.error_at(&scene.spans.limits, e.to_string());
         input(at)
-    })
+    })?;
+    let q0 = if scene.q0.is_empty() {
+        sim::scene::default_q0(&chain)
+    } else {
+        scene.q0.clone()
+    };
+    Ok((limits, q0))
 }
 
 fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
@@ -70,10 +81,11 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
             let scene = Scene::load(path).map_err(input)?;
             let urdf = std::fs::read_to_string(&scene.robot_path)
                 .map_err(|e| CliError::input(format!("{}: {e}", scene.robot_path.display())))?;
-            let limits = limits_of(&scene, &urdf, &scene.robot_path)?;
-            let q0 = logged_scene
-                .as_ref()
-                .map_or(scene.q0.clone(), |s| s.q0.clone());
+            let (limits, own_q0) = limits_of(&scene, &urdf, &scene.robot_path)?;
+            let q0 = match &logged_scene {
+                Some(s) if !s.q0.is_empty() => s.q0.clone(),
+                _ => own_q0,
+            };
             (limits, q0, format!("scene {}", path.display()))
         }
         (None, Some(scene)) => {
@@ -83,12 +95,8 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
                     args.log.display()
                 ))
             })?;
-            let limits = limits_of(scene, urdf, &args.log)?;
-            (
-                limits,
-                scene.q0.clone(),
-                format!("the log's scene `{}`", scene.name),
-            )
+            let (limits, q0) = limits_of(scene, urdf, &args.log)?;
+            (limits, q0, format!("the log's scene `{}`", scene.name))
         }
         (None, None) => {
             return Err(CliError::input(format!(

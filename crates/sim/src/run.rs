@@ -86,6 +86,9 @@ impl Prepared {
         )
         .map_err(SimError::Mesh)?;
         let chain = scene_chain(&scene, &robot)?;
+        if scene.q0.is_empty() {
+            scene.q0 = crate::scene::default_q0(&chain);
+        }
         check_q0(&scene, &chain)?;
         resolve_links(&mut scene, &chain)?;
 
@@ -121,7 +124,14 @@ impl Prepared {
             return Err(scene
                 .error_at(
                     &span,
-                    format!("obstacle `{obstacle}` intersects link `{link}` at t = 0 (q0)"),
+                    format!(
+                        "obstacle `{obstacle}` intersects link `{link}` at t = 0 ({})",
+                        if scene.spans.q0.is_empty() {
+                            format!("the default q0 {:?}: give one", scene.q0)
+                        } else {
+                            "q0".into()
+                        }
+                    ),
                 )
                 .into());
         }

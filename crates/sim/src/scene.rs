@@ -183,6 +183,34 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
+/// The start configuration of a scene without `q0`: every joint bent away from 0 (a straight
+/// arm is singular), alternating in sign: joint i (from 0) at mid-range + (-1)^i min(0.5,
+/// range / 4) rad, inside its limits; a continuous or unlimited joint at (-1)^i 0.5 rad. The
+/// LWR4's is [0.5, -0.5, 0.5, -0.5, 0.5, -0.5, 0.5]. `tools/urdf_collection.py` starts every
+/// robot of its collection so.
+pub fn default_q0(chain: &kinematics::Chain) -> Vec<f64> {
+    chain
+        .joints()
+        .iter()
+        .enumerate()
+        .map(|(i, joint)| {
+            let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+            match joint.limit {
+                Some(l)
+                    if joint.kind != kinematics::JointKind::Continuous
+                        && l.lower.is_finite()
+                        && l.upper.is_finite() =>
+                {
+                    let range = l.upper - l.lower;
+                    (0.5 * (l.lower + l.upper) + sign * (0.25 * range).min(0.5))
+                        .clamp(l.lower, l.upper)
+                }
+                _ => 0.5 * sign,
+            }
+        })
+        .collect()
+}
+
 /// What carries out the commanded joint rates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PhysicsMode {
@@ -198,9 +226,10 @@ priority::vocabulary!(PhysicsMode, "physics", [
 ]);
 priority::vocabulary_serde!(PhysicsMode);
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 enum TimeLawFile {
+    #[default]
     Quintic,
     Constant,
 }
@@ -217,6 +246,7 @@ enum TrajectoryFile {
         /// From the centre towards the initial end-effector position (projected on the plane).
         #[serde(deserialize_with = "exact")]
         start_direction: [f64; 3],
+        #[serde(default)]
         time_law: TimeLawFile,
         /// Quintic: time of the one lap; constant: the lap period.
         period: f64,
@@ -234,6 +264,7 @@ enum TrajectoryFile {
         v: [f64; 3],
         #[serde(default)]
         laps: Option<f64>,
+        #[serde(default)]
         time_law: TimeLawFile,
         period: f64,
     },
@@ -295,19 +326,27 @@ struct OrientationFile {
     durations: Vec<f64>,
 }
 
+/// Each key absent: [`Repulsion::default`]'s.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RepulsionFile {
-    v_max: f64,
-    rho: f64,
-    alpha: f64,
+    #[serde(default)]
+    v_max: Option<f64>,
+    #[serde(default)]
+    rho: Option<f64>,
+    #[serde(default)]
+    alpha: Option<f64>,
 }
 
+/// `lambda_max` absent: the default's; `sigma_threshold` absent: sqrt(2) lambda_max
+/// ([`Damping::with_lambda_max`]).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct DampingFile {
-    lambda_max: f64,
-    sigma_threshold: f64,
+    #[serde(default)]
+    lambda_max: Option<f64>,
+    #[serde(default)]
+    sigma_threshold: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -315,7 +354,7 @@ struct DampingFile {
 struct ControlPointFile {
     name: String,
     link: String,
-    #[serde(deserialize_with = "exact")]
+    #[serde(default, deserialize_with = "exact")]
     offset: [f64; 3],
     #[serde(default, deserialize_with = "exact_opt")]
     to: Option<[f64; 3]>,
@@ -538,7 +577,8 @@ impl LimitsFile {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SceneFile {
-    name: String,
+    #[serde(default)]
+    name: Option<String>,
     /// The URDF, relative to the scene file.
     robot: Spanned<String>,
     #[serde(default)]
@@ -548,14 +588,19 @@ struct SceneFile {
     /// Folders for `package://NAME/...` meshes, relative to the scene file.
     #[serde(default)]
     package_dirs: Option<Spanned<Vec<String>>>,
-    q0: Spanned<Vec<f64>>,
-    duration: Spanned<f64>,
-    dt: Spanned<f64>,
+    #[serde(default)]
+    q0: Option<Spanned<Vec<f64>>>,
+    #[serde(default)]
+    duration: Option<Spanned<f64>>,
+    #[serde(default)]
+    dt: Option<Spanned<f64>>,
     #[serde(default)]
     control_divider: Option<Spanned<u32>>,
-    physics: PhysicsMode,
+    #[serde(default)]
+    physics: Option<PhysicsMode>,
     /// Where the MCAP log goes, relative to the working directory.
-    output: String,
+    #[serde(default)]
+    output: Option<String>,
     trajectory: Spanned<TrajectoryFile>,
     #[serde(default)]
     controller: Option<Spanned<ControllerFile>>,
@@ -595,6 +640,25 @@ pub enum TrajectorySpec {
 }
 
 impl TrajectorySpec {
+    /// When the path comes to rest (s): a scene's default `duration`. A constant-speed circle,
+    /// which has no end, runs one lap.
+    pub fn duration(&self) -> f64 {
+        let law_end = |law: &TimeLaw| match *law {
+            TimeLaw::Quintic { duration } => duration,
+            TimeLaw::Constant { period } => period,
+        };
+        match self {
+            TrajectorySpec::Circle { law, .. } => law_end(law),
+            TrajectorySpec::Linear { duration, .. } => *duration,
+            TrajectorySpec::Absolute(Trajectory::Ellipse { law, laps, .. })
+                if laps.is_infinite() =>
+            {
+                law_end(law)
+            }
+            TrajectorySpec::Absolute(path) => path.end(),
+        }
+    }
+
     /// The trajectory that starts at the end-effector position `start`.
     pub fn resolve(&self, start: Point3<f64>) -> Option<Trajectory> {
         match *self {
@@ -635,7 +699,7 @@ pub struct Scene {
     pub path: PathBuf,
     /// Its text (logged).
     pub text: String,
-    /// Scene name.
+    /// Scene name; not given: the file's stem.
     pub name: String,
     /// The URDF, resolved against the scene file's folder.
     pub robot_path: PathBuf,
@@ -652,17 +716,18 @@ pub struct Scene {
     /// `control_points = "default"` (or none given): one whole-link point per moving link
     /// with collision geometry, made once the robot is loaded.
     pub whole_arm_points: bool,
-    /// Initial joint positions (rad).
+    /// Initial joint positions (rad); empty when the file gives none, until
+    /// [`crate::Prepared::new`] sets [`default_q0`] for the robot.
     pub q0: Vec<f64>,
-    /// Simulated time (s).
+    /// Simulated time (s); not given: the path's ([`TrajectorySpec::duration`]).
     pub duration: f64,
-    /// Physics step (s).
+    /// Physics step (s); not given: [`DEFAULT_DT`].
     pub dt: f64,
     /// The controller runs every `control_divider` physics steps.
     pub control_divider: u32,
-    /// What carries out the command.
+    /// What carries out the command; not given: Rapier.
     pub physics: PhysicsMode,
-    /// Where the MCAP log goes.
+    /// Where the MCAP log goes; not given: `logs/NAME.mcap`.
     pub output: PathBuf,
     /// The desired path, before the start point is known.
     pub trajectory: TrajectorySpec,
@@ -768,15 +833,28 @@ impl Scene {
             }
         })?;
 
-        let (duration, dt, control_divider) = timing(&file, &invalid)?;
-        if let Some(i) = file.q0.get_ref().iter().position(|v| !v.is_finite()) {
-            return Err(invalid(
-                file.q0.span(),
-                format!("q0[{i}] is not a finite number"),
-            ));
-        }
         let trajectory_span = file.trajectory.span();
         let trajectory = trajectory(text, file.trajectory, &invalid)?;
+        let path_time = (trajectory.duration(), trajectory_span.clone());
+        let (duration, dt, control_divider) = timing(
+            file.duration.as_ref(),
+            file.dt.as_ref(),
+            file.control_divider.as_ref(),
+            path_time,
+            &invalid,
+        )?;
+        let (q0, q0_span) = file
+            .q0
+            .map_or((Vec::new(), 0..0), |q| (q.get_ref().clone(), q.span()));
+        if let Some(i) = q0.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(q0_span, format!("q0[{i}] is not a finite number")));
+        }
+        if q0.is_empty() && !q0_span.is_empty() {
+            return Err(invalid(
+                q0_span,
+                "q0 is empty: give one value per joint, or leave q0 out for the default".into(),
+            ));
+        }
         let controller_span = file.controller.as_ref().map_or(0..0, |c| c.span());
         let mut c = file.controller.map(Spanned::into_inner).unwrap_or_default();
         let tasks = file.tasks.map(task_specs).transpose();
@@ -810,10 +888,18 @@ impl Scene {
             .package_dirs
             .map(|p| p.into_inner().iter().map(|d| scene_dir.join(d)).collect())
             .unwrap_or_default();
+        let name = file.name.unwrap_or_else(|| {
+            path.file_stem()
+                .map_or("scene".into(), |s| s.to_string_lossy().into_owned())
+        });
+        let output = file.output.map_or_else(
+            || Path::new("logs").join(format!("{name}.mcap")),
+            PathBuf::from,
+        );
         Ok(Scene {
             path: path.to_path_buf(),
             text: text.to_string(),
-            name: file.name,
+            name,
             robot_path,
             base_link: file.base_link,
             tip_link: file.tip_link,
@@ -821,18 +907,18 @@ impl Scene {
             ee_link: links.ee_link,
             elevation_axis: links.elevation_axis,
             whole_arm_points: whole_arm,
-            q0: file.q0.get_ref().clone(),
+            q0,
             duration,
             dt,
             control_divider,
-            physics: file.physics,
-            output: PathBuf::from(file.output),
+            physics: file.physics.unwrap_or(PhysicsMode::Rapier),
+            output,
             trajectory,
             controller,
             obstacles,
             spans: SceneSpans {
                 robot: file.robot.span(),
-                q0: file.q0.span(),
+                q0: q0_span,
                 control_points: control_points_span,
                 controller: controller_span,
                 ee_link: links.ee_link_span,
@@ -903,23 +989,42 @@ fn positive_at(
     }
 }
 
+/// The physics step when a scene gives none (s).
+pub const DEFAULT_DT: f64 = 0.001;
+
 /// `duration`, `dt` and `control_divider`, checked together: ticks against [`MAX_STEPS`], a
-/// control period no longer than the run.
-fn timing(file: &SceneFile, invalid: &Invalid) -> Result<(f64, f64, u32), SceneError> {
-    let positive =
-        |v: &Spanned<f64>, what: &str| positive_at(*v.get_ref(), &v.span(), what, invalid);
-    let duration = positive(&file.duration, "duration")?;
-    let dt = positive(&file.dt, "dt")?;
+/// control period no longer than the run. Absent: the path's duration (`path_time`, with the
+/// place of `[trajectory]`), [`DEFAULT_DT`] and 1.
+fn timing(
+    duration: Option<&Spanned<f64>>,
+    dt: Option<&Spanned<f64>>,
+    divider: Option<&Spanned<u32>>,
+    path_time: (f64, Range<usize>),
+    invalid: &Invalid,
+) -> Result<(f64, f64, u32), SceneError> {
+    let (duration, duration_span) = match duration {
+        Some(d) => (
+            positive_at(*d.get_ref(), &d.span(), "duration", invalid)?,
+            d.span(),
+        ),
+        None => path_time,
+    };
+    let (dt, dt_span) = match dt {
+        Some(d) => (
+            positive_at(*d.get_ref(), &d.span(), "dt", invalid)?,
+            d.span(),
+        ),
+        None => (DEFAULT_DT, duration_span.clone()),
+    };
     if dt > duration {
         return Err(invalid(
-            file.dt.span(),
+            dt_span,
             format!("dt = {dt} s is longer than the duration {duration} s"),
         ));
     }
-    check_steps(duration, dt).map_err(|m| invalid(file.duration.span(), m))?;
-    let divider = match &file.control_divider {
-        None => return Ok((duration, dt, 1)),
-        Some(d) => d,
+    check_steps(duration, dt).map_err(|m| invalid(duration_span, m))?;
+    let Some(divider) = divider else {
+        return Ok((duration, dt, 1));
     };
     let period = dt * f64::from(*divider.get_ref());
     if *divider.get_ref() == 0 {
@@ -1015,10 +1120,11 @@ fn controller_config(
 ) -> ControllerConfig {
     let defaults = ControllerConfig::default();
     let repulsion = |r: &Option<RepulsionFile>| {
-        r.as_ref().map_or(defaults.repulsion_ee, |r| Repulsion {
-            v_max: r.v_max,
-            rho: r.rho,
-            alpha: r.alpha,
+        let d = Repulsion::default();
+        r.as_ref().map_or(d, |r| Repulsion {
+            v_max: r.v_max.unwrap_or(d.v_max),
+            rho: r.rho.unwrap_or(d.rho),
+            alpha: r.alpha.unwrap_or(d.alpha),
         })
     };
     ControllerConfig {
@@ -1034,14 +1140,15 @@ fn controller_config(
         hysteresis: c.hysteresis.unwrap_or(defaults.hysteresis),
         policy: c.policy.unwrap_or(defaults.policy),
         solver: c.solver.unwrap_or(defaults.solver),
-        damping: c
-            .damping
-            .as_ref()
-            .map(|d| Damping {
-                lambda_max: d.lambda_max,
-                sigma_threshold: d.sigma_threshold,
-            })
-            .unwrap_or(defaults.damping),
+        damping: c.damping.as_ref().map_or(defaults.damping, |d| {
+            let lambda_max = d.lambda_max.unwrap_or(defaults.damping.lambda_max);
+            Damping {
+                lambda_max,
+                sigma_threshold: d
+                    .sigma_threshold
+                    .unwrap_or(Damping::with_lambda_max(lambda_max).sigma_threshold),
+            }
+        }),
         dt,
         limit_gain: c.limit_gain.unwrap_or(defaults.limit_gain),
         limit_margin: c.limit_margin.unwrap_or(defaults.limit_margin),

@@ -1,0 +1,93 @@
+//! A scene that names only a robot, a path and its obstacles (`scenes/minimal.toml`) runs with
+//! every other key at its documented default (docs/scenes.md).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+fn minimal() -> PathBuf {
+    Path::new(ROOT).join("scenes/minimal.toml")
+}
+
+/// The file holds no key but `robot`, `[trajectory]` and `[[obstacles]]`, so the test is of the
+/// defaults and not of keys that crept in.
+#[test]
+fn the_minimal_scene_names_a_robot_a_path_and_obstacles_only() {
+    let text = std::fs::read_to_string(minimal()).unwrap();
+    let table: toml::Table = text.parse().unwrap();
+    let mut keys: Vec<&str> = table.keys().map(String::as_str).collect();
+    keys.sort();
+    assert_eq!(keys, ["obstacles", "robot", "trajectory"]);
+    assert!(table["trajectory"].get("time_law").is_none());
+}
+
+/// The defaults, as docs/scenes.md states them: the name is the file's stem, q0 bends every
+/// LWR4 joint (limits ±2.97 / ±2.09 rad, so a quarter range is over 0.5) by 0.5 rad alternating
+/// in sign, the duration is the circle's period, dt 1 ms, Rapier, `logs/minimal.mcap`.
+#[test]
+fn the_minimal_scene_takes_the_documented_defaults() {
+    let scene = sim::Scene::load(&minimal()).unwrap();
+    assert_eq!(scene.name, "minimal");
+    assert!(scene.q0.is_empty(), "q0 is set once the robot is known");
+    assert_eq!(scene.duration, 4.0);
+    assert_eq!(scene.dt, 0.001);
+    assert_eq!(scene.control_divider, 1);
+    assert_eq!(scene.physics, sim::PhysicsMode::Rapier);
+    assert_eq!(scene.output, Path::new("logs/minimal.mcap"));
+    assert!(scene.controller.tasks.is_none(), "the report's stack");
+    assert_eq!(scene.controller, {
+        let mut c = control::ControllerConfig {
+            dt: 0.001,
+            ..control::ControllerConfig::default()
+        };
+        c.control_points.clear(); // whole-arm points, made once the robot is loaded
+        c
+    });
+    let prepared = sim::Prepared::new(scene, &sim::RunOptions::default()).unwrap();
+    assert_eq!(
+        prepared.scene.q0,
+        [0.5, -0.5, 0.5, -0.5, 0.5, -0.5, 0.5],
+        "the default q0"
+    );
+}
+
+/// `tpm run scenes/minimal.toml` from an empty folder: exit 0, the log at the default output
+/// under that folder, 4000 ticks of the Rapier arm, no contact, the end-effector on the path.
+#[test]
+fn the_minimal_scene_runs() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("minimal_scene");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_tpm"))
+        .current_dir(&dir)
+        .args([
+            "run",
+            minimal().to_str().unwrap(),
+            "--summary-json",
+            "s.json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let log = dir.join("logs/minimal.mcap");
+    assert!(std::fs::metadata(&log).unwrap().len() > 0);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
+    assert_eq!(summary["scene"], "minimal");
+    assert_eq!(summary["physics"], "rapier");
+    assert_eq!(summary["ticks"], 4000);
+    assert_eq!(summary["contacts"], 0);
+    let ee = summary["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == "end_effector")
+        .unwrap();
+    let max = ee["error"]["max"].as_f64().unwrap();
+    assert!(max < 1e-3, "end-effector error {max} m");
+}
