@@ -130,6 +130,21 @@ impl Corpus {
         self.push(name, args, code, vec![place, expected.to_string()]);
     }
 
+    /// A scene refused with the error at byte `offset` of `text`: its line and column.
+    fn scene_at(&mut self, name: &str, text: &str, offset: usize, expected: &str) {
+        let before = &text[..offset];
+        let line = before.matches('\n').count() + 1;
+        let column = offset - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+        let path = self.write(name, "toml", text.as_bytes());
+        let place = format!("{}:{line}:{column}:", path.display());
+        self.push(
+            name,
+            run_args(&path, "0.02"),
+            2,
+            vec![place, expected.to_string()],
+        );
+    }
+
     /// A seed-scene edit `from` -> `to`, located at the line holding `at` (in the edited text).
     fn edit(&mut self, name: &str, from: &str, to: &str, at: &str, expected: &str) {
         let s = seed_scene();
@@ -670,6 +685,213 @@ fn scene_cases(c: &mut Corpus) {
     );
 }
 
+/// Errors inside `[[tasks]]` and the path tables (ellipse, waypoints, a task's orientation
+/// path) point at the key or value at fault, line and column, not at the table's header.
+fn task_and_path_cases(c: &mut Corpus) {
+    // (name, what is appended to the seed scene, the text the error must point at, message).
+    let tasks = [
+        (
+            "task unknown key",
+            "[[tasks]]\ntype = \"pose\"\nkp = 4.0\nkpp = 3.0\n",
+            "kpp",
+            "unknown field `kpp`",
+        ),
+        (
+            "task gain a string",
+            "[[tasks]]\ntype = \"pose\"\nkp = \"fast\"\n",
+            "kp = \"fast\"",
+            "invalid type",
+        ),
+        (
+            "task offset of two",
+            "[[tasks]]\ntype = \"position\"\noffset = [0.0, 0.1]\n",
+            "offset",
+            "array of length 3",
+        ),
+        (
+            "task offset nan",
+            "[[tasks]]\ntype = \"position\"\noffset = [0.0, nan, 0.1]\n",
+            "offset",
+            "finite",
+        ),
+        (
+            "task gain negative",
+            "[[tasks]]\ntype = \"position\"\nname = \"a\"\nkp = -1.0\n",
+            "kp = -1.0",
+            "kp must be a number >= 0",
+        ),
+        (
+            "second task's kp_orientation negative",
+            "[[tasks]]\ntype = \"position\"\n\n[[tasks]]\ntype = \"pose\"\nkp = 1.0\nkp_orientation = -2.0\n",
+            "kp_orientation",
+            "kp_orientation must be a number >= 0",
+        ),
+        (
+            "orientation path unknown key",
+            "[[tasks]]\ntype = \"pose\"\norientation = { rpy = [[0.0, 0.0, 0.0]], durationz = [] }\n",
+            "durationz",
+            "unknown field `durationz`",
+        ),
+        (
+            "orientation path without rpy, second task",
+            "[[tasks]]\ntype = \"position\"\n\n[[tasks]]\ntype = \"pose\"\norientation = { durations = [1.0] }\n",
+            "orientation",
+            "missing field `rpy`",
+        ),
+        (
+            "orientation path durations",
+            "[[tasks]]\ntype = \"orientation\"\norientation = { rpy = [[0.0, 0.0, 0.0], [0.1, 0.2, 0.3]], durations = [] }\n",
+            "durations = []",
+            "need 1 positive durations",
+        ),
+        (
+            "posture q nan",
+            "[[tasks]]\ntype = \"posture\"\nq = [0.1, nan, 0, 0, 0, 0, 0]\n",
+            "nan",
+            "q[1] must be a finite number",
+        ),
+        (
+            "two tasks named alike",
+            "[[tasks]]\ntype = \"position\"\nname = \"a\"\n\n[[tasks]]\ntype = \"elevation\"\nname = \"a\"\n",
+            "name = \"a\"\n\n",
+            "two tasks are named `a`",
+        ),
+        (
+            "task link not on the chain",
+            "[[tasks]]\ntype = \"pose\"\nlink = \"nope\"\n",
+            "link = \"nope\"",
+            "link `nope` is not on the chain",
+        ),
+        (
+            "elevation from not on the chain",
+            "[[tasks]]\ntype = \"position\"\n\n[[tasks]]\ntype = \"elevation\"\nfrom = \"nope\"\n",
+            "from = \"nope\"",
+            "tasks[1].from",
+        ),
+        (
+            "posture joint not on the chain",
+            "[[tasks]]\ntype = \"posture\"\njoints = [\"joint_1\", \"joint_x\"]\n",
+            "\"joint_x\"",
+            "joint `joint_x` is not on the chain",
+        ),
+        (
+            "posture q of the wrong length",
+            "[[tasks]]\ntype = \"posture\"\njoints = [\"joint_1\"]\nq = [0.1, 0.2]\n",
+            "q = [0.1, 0.2]",
+            "2 values for the task's 1 joints",
+        ),
+    ];
+    let seed = seed_scene();
+    for (name, tasks, at, expected) in tasks {
+        let text = format!("{seed}\n{tasks}");
+        // The last occurrence: the needle may also be in the seed's comments (`name`).
+        let mut offset = seed.len() + 1 + tasks.find(at).unwrap();
+        if name == "two tasks named alike" {
+            offset = seed.len() + 1 + tasks.rfind("name = \"a\"").unwrap();
+        }
+        c.scene_at(name, &text, offset, expected);
+    }
+
+    let ellipse = std::fs::read_to_string(format!("{ROOT}/scenes/ellipse.toml"))
+        .unwrap()
+        .replace("../robots/lwr4.urdf", &format!("{ROOT}/robots/lwr4.urdf"));
+    let start = ellipse.find("[trajectory]").unwrap();
+    let end = ellipse.find("[[obstacles]]").unwrap();
+    let waypoints = format!(
+        "{}[trajectory]\ntype = \"waypoints\"\npoints = [[0.3, 0.0, 0.9], [0.3, 0.2, 1.0], [0.2, 0.1, 0.8]]\ndurations = [3.0, 2.5]\n\n{}",
+        &ellipse[..start],
+        &ellipse[end..]
+    );
+    // (name, base, from -> to, the text the error must point at, message).
+    let paths = [
+        (
+            "ellipse centre nan",
+            &ellipse,
+            "centre = [0.21, 0.0, 0.92]",
+            "centre = [0.21, nan, 0.92]",
+            "centre = [",
+            "centre must be finite",
+        ),
+        (
+            "ellipse v parallel to u",
+            &ellipse,
+            "v = [0.0, 0.12, 0.03]",
+            "v = [0.0, -0.12, 0.24]",
+            "v = [0.0, -0.12",
+            "not parallel",
+        ),
+        (
+            "ellipse period negative",
+            &ellipse,
+            "period = 12.0",
+            "period = -1.0",
+            "period = -1.0",
+            "period must be a positive",
+        ),
+        (
+            "ellipse laps negative",
+            &ellipse,
+            "laps = 2",
+            "laps = -2",
+            "laps = -2",
+            "laps must be positive",
+        ),
+        (
+            "ellipse unknown key",
+            &ellipse,
+            "laps = 2",
+            "laps = 2\nlapz = 3",
+            "lapz",
+            "unknown field `lapz`",
+        ),
+        (
+            "ellipse without period: at the table",
+            &ellipse,
+            "period = 12.0",
+            "",
+            "[trajectory]",
+            "missing field `period`",
+        ),
+        (
+            "waypoint durations one short",
+            &waypoints,
+            "durations = [3.0, 2.5]",
+            "durations = [3.0]",
+            "durations = [3.0]",
+            "3 points need 2 positive segment durations",
+        ),
+        (
+            "waypoint duration negative",
+            &waypoints,
+            "durations = [3.0, 2.5]",
+            "durations = [3.0, -2.5]",
+            "-2.5",
+            "positive segment durations",
+        ),
+        (
+            "waypoint point nan",
+            &waypoints,
+            "[0.2, 0.1, 0.8]]",
+            "[0.2, nan, 0.8]]",
+            "[0.2, nan",
+            "points[2] must be finite",
+        ),
+        (
+            "waypoint point of two",
+            &waypoints,
+            "[0.2, 0.1, 0.8]]",
+            "[0.2, 0.1]]",
+            "points = ",
+            "array of length 3",
+        ),
+    ];
+    for (name, base, from, to, at, expected) in paths {
+        assert!(base.contains(from), "{name}: no `{from}`");
+        let text = base.replacen(from, to, 1);
+        c.scene_at(name, &text, text.find(at).unwrap(), expected);
+    }
+}
+
 fn urdf_cases(c: &mut Corpus) {
     let v = "velocity=\"1.9198621771937625\"";
     c.urdf(
@@ -1151,6 +1373,7 @@ fn output_cases(c: &mut Corpus) {
 fn every_bad_input_is_refused_with_a_located_error_and_no_panic() {
     let mut c = Corpus { cases: Vec::new() };
     scene_cases(&mut c);
+    task_and_path_cases(&mut c);
     urdf_cases(&mut c);
     stack_cases(&mut c);
     argument_cases(&mut c);

@@ -230,6 +230,20 @@ pub enum TaskSpec {
     },
 }
 
+impl TaskSpec {
+    /// The task's name in logs.
+    pub fn name(&self) -> &str {
+        match self {
+            TaskSpec::Position { name, .. }
+            | TaskSpec::Pose { name, .. }
+            | TaskSpec::Orientation { name, .. }
+            | TaskSpec::Elevation { name, .. }
+            | TaskSpec::Posture { name, .. }
+            | TaskSpec::JointCentering { name, .. } => name,
+        }
+    }
+}
+
 /// All parameters of a [`crate::Controller`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerConfig {

@@ -6,10 +6,11 @@ use crate::obstacles::ObstacleSet;
 use crate::physics::{ArmGeometry, PhysicsConfig, PhysicsWorld, initial_intersections};
 use crate::scene::{ElevationAxis, PhysicsMode, Scene, SceneError, check_steps, num};
 use crate::summary::{Summary, SummaryBuilder};
-use control::{Controller, ObstacleField, Policy, TickFrame, TickSink, Trajectory};
+use control::{Controller, ObstacleField, Policy, TaskSpec, TickFrame, TickSink, Trajectory};
 use kinematics::{Chain, Robot, point_world};
 use nalgebra::{Isometry3, Vector3};
 use priority::SolverKind;
+use std::ops::Range;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -271,23 +272,87 @@ pub fn scene_chain(scene: &Scene, robot: &Robot) -> Result<Chain, SimError> {
     })
 }
 
+/// An error at `span` unless `link` is on the chain.
+fn link_on_chain(
+    scene: &Scene,
+    chain: &Chain,
+    key: &str,
+    span: &Range<usize>,
+    link: &str,
+) -> Result<(), SceneError> {
+    if chain.frame(link).is_some() {
+        return Ok(());
+    }
+    let names: Vec<&str> = chain.frames().iter().map(|f| f.name.as_str()).collect();
+    Err(scene.error_at(
+        span,
+        format!(
+            "{key}: link `{link}` is not on the chain (its links are {})",
+            names.join(", ")
+        ),
+    ))
+}
+
+/// The links, joints and joint targets the `[[tasks]]` name, against the chain: an error at the
+/// key (`tasks[i].link`, `.from`, `.to`, `.joints[k]`, `.q`).
+fn check_tasks(scene: &Scene, chain: &Chain) -> Result<(), SceneError> {
+    let Some(specs) = &scene.controller.tasks else {
+        return Ok(());
+    };
+    for (i, spec) in specs.iter().enumerate() {
+        let index = i.to_string();
+        let span = |key: &[&str]| {
+            let mut path = vec!["tasks", index.as_str()];
+            path.extend_from_slice(key);
+            scene.key_span(&path).unwrap_or_default()
+        };
+        let links: Vec<(&str, &Option<String>)> = match spec {
+            TaskSpec::Position { link, .. }
+            | TaskSpec::Pose { link, .. }
+            | TaskSpec::Orientation { link, .. } => vec![("link", link)],
+            TaskSpec::Elevation { from, to, .. } => vec![("from", from), ("to", to)],
+            _ => Vec::new(),
+        };
+        for (key, link) in links {
+            if let Some(l) = link {
+                link_on_chain(scene, chain, &format!("tasks[{i}].{key}"), &span(&[key]), l)?;
+            }
+        }
+        let TaskSpec::Posture { joints, q, .. } = spec else {
+            continue;
+        };
+        let names: Vec<&str> = chain.joints().iter().map(|j| j.name.as_str()).collect();
+        for (k, joint) in joints.iter().flatten().enumerate() {
+            if !names.contains(&joint.as_str()) {
+                return Err(scene.error_at(
+                    &span(&["joints", &k.to_string()]),
+                    format!(
+                        "tasks[{i}].joints[{k}]: joint `{joint}` is not on the chain (its joints are {})",
+                        names.join(", ")
+                    ),
+                ));
+            }
+        }
+        let expected = joints.as_ref().map_or(names.len(), Vec::len);
+        if let Some(q) = q.as_ref().filter(|q| q.len() != expected) {
+            return Err(scene.error_at(
+                &span(&["q"]),
+                format!(
+                    "tasks[{i}].q has {} values for the task's {expected} joints",
+                    q.len()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// `ee_link` and `elevation_axis` of the scene (or their defaults: the chain's tip link, and
 /// [`Chain::default_elevation_axis`]) into the controller configuration; a link that is not on
 /// the chain is an error at its key.
 fn resolve_links(scene: &mut Scene, chain: &Chain) -> Result<(), SimError> {
-    let on_chain = |key: &str, span: &std::ops::Range<usize>, link: &str| {
-        if chain.frame(link).is_some() {
-            return Ok(());
-        }
-        let names: Vec<&str> = chain.frames().iter().map(|f| f.name.as_str()).collect();
-        Err(scene.error_at(
-            span,
-            format!(
-                "{key}: link `{link}` is not on the chain (its links are {})",
-                names.join(", ")
-            ),
-        ))
-    };
+    let on_chain =
+        |key: &str, span: &Range<usize>, link: &str| link_on_chain(scene, chain, key, span, link);
     let ee_link = match &scene.ee_link {
         Some(l) => {
             on_chain("ee_link", &scene.spans.ee_link, l)?;
@@ -318,6 +383,7 @@ fn resolve_links(scene: &mut Scene, chain: &Chain) -> Result<(), SimError> {
             )
         }),
     };
+    check_tasks(scene, chain)?;
     let c = &mut scene.controller;
     c.ee_link = ee_link;
     match axis {

@@ -93,14 +93,19 @@ fn exact_spanned<'de, D: serde::Deserializer<'de>>(
     Ok(Some(Spanned::new(v.span(), array)))
 }
 
-/// serde reads an internally tagged table (`[trajectory]`, tagged by `type`) as a whole, so its
-/// errors point at the table. This finds the key at fault without knowing the schema: the first
-/// key (in file order, the tag excepted) whose removal changes the error. `span` is returned
-/// unchanged when it is not the table's, or no key is found.
+/// serde reads an internally tagged table (`[trajectory]`, each `[[tasks]]`, tagged by `type`)
+/// as a whole, so its errors point at the table. This finds the key at fault without knowing
+/// the schema: the first key (in file order, the tag excepted) whose removal changes the error,
+/// and inside it, if it is a table (`orientation = { ... }`), the key at fault there. A key
+/// whose removal only makes it missing is not at fault for a missing key (the table is, or
+/// the inline table lacking it). An error `message` in an array of tables (which serde places
+/// at the array's start) is the first entry's that gives it alone. `span` is returned
+/// unchanged when it is not the start of `table`, or no key is found.
 fn refine_in_tagged_table<T: serde::de::DeserializeOwned>(
     text: &str,
     table: &str,
     span: Range<usize>,
+    message: &str,
 ) -> Range<usize> {
     use toml::de::{DeTable, DeValue};
     let Ok(doc) = DeTable::parse(text) else {
@@ -113,39 +118,80 @@ fn refine_in_tagged_table<T: serde::de::DeserializeOwned>(
     else {
         return span;
     };
-    let DeValue::Table(entries) = value.get_ref() else {
+    let Ok(mut parsed) = text.parse::<toml::Table>() else {
         return span;
     };
-    if value.span().start != span.start {
-        return span;
-    }
-    let Some(toml::Value::Table(parsed)) = text
-        .parse::<toml::Table>()
-        .ok()
-        .and_then(|mut t| t.remove(table))
-    else {
-        return span;
+    let (entries, parsed) = match (value.get_ref(), parsed.remove(table)) {
+        (DeValue::Table(entries), Some(toml::Value::Table(p)))
+            if value.span().start == span.start =>
+        {
+            (entries, p)
+        }
+        (DeValue::Array(items), Some(toml::Value::Array(mut list)))
+            if items.first().is_some_and(|i| i.span().start == span.start) =>
+        {
+            let alone = |v: &toml::Value| v.as_table().and_then(|t| error_of::<T>(t.clone()));
+            let Some(i) = list
+                .iter()
+                .position(|v| alone(v).as_deref() == Some(message))
+            else {
+                return span;
+            };
+            match (items[i].get_ref(), list.swap_remove(i)) {
+                (DeValue::Table(entries), toml::Value::Table(p)) => (entries, p),
+                _ => return span,
+            }
+        }
+        _ => return span,
     };
-    let error = |t: toml::Table| {
-        toml::Value::Table(t)
-            .try_into::<T>()
-            .err()
-            .map(|e| e.message().to_string())
-    };
+    key_at_fault(entries, &parsed, &error_of::<T>, true).unwrap_or(span)
+}
+
+/// The error of reading `t` as a `T`.
+fn error_of<T: serde::de::DeserializeOwned>(t: toml::Table) -> Option<String> {
+    toml::Value::Table(t)
+        .try_into::<T>()
+        .err()
+        .map(|e| e.message().trim_end().to_string())
+}
+
+/// The span of the key of `entries` (the file's table, `parsed` its value) at fault for
+/// `error`, descending into inline tables; `None` when no key is.
+fn key_at_fault(
+    entries: &toml::de::DeTable,
+    parsed: &toml::Table,
+    error: &dyn Fn(toml::Table) -> Option<String>,
+    tagged: bool,
+) -> Option<Range<usize>> {
     let original = error(parsed.clone());
-    let mut keys: Vec<(&str, Range<usize>)> = entries
+    let missing = original
+        .as_deref()
+        .is_some_and(|m| m.starts_with("missing field"));
+    let mut keys: Vec<_> = entries
         .iter()
-        .map(|(k, _)| (k.get_ref().as_ref(), k.span()))
-        .filter(|(k, _)| *k != "type")
+        .filter(|(k, _)| !(tagged && k.get_ref().as_ref() == "type"))
         .collect();
-    keys.sort_by_key(|(_, s)| s.start);
-    keys.into_iter()
-        .find(|(k, _)| {
-            let mut without = parsed.clone();
-            without.remove(*k);
-            error(without) != original
-        })
-        .map_or(span, |(_, s)| s)
+    keys.sort_by_key(|(k, _)| k.span().start);
+    let (key, value) = keys.into_iter().find(|(k, _)| {
+        let name = k.get_ref().as_ref();
+        let mut without = parsed.clone();
+        without.remove(name);
+        let changed = error(without);
+        changed != original
+            && !(missing && changed.as_deref() == Some(&*format!("missing field `{name}`")))
+    })?;
+    let name = key.get_ref().as_ref();
+    if let (toml::de::DeValue::Table(inner), Some(toml::Value::Table(sub))) =
+        (value.get_ref(), parsed.get(name))
+    {
+        let within = |t: toml::Table| {
+            let mut whole = parsed.clone();
+            whole.insert(name.to_string(), toml::Value::Table(t));
+            error(whole)
+        };
+        return key_at_fault(inner, sub, &within, false).or(Some(key.span()));
+    }
+    Some(key.span())
 }
 
 /// Span of the key at `key` in TOML `text` (see [`Scene::key_span`]).
@@ -821,9 +867,11 @@ impl Scene {
             }
         };
         let file: SceneFile = toml::from_str(text).map_err(|e| {
+            let message = e.message().trim_end();
             let span = e
                 .span()
-                .map(|s| refine_in_tagged_table::<TrajectoryFile>(text, "trajectory", s));
+                .map(|s| refine_in_tagged_table::<TrajectoryFile>(text, "trajectory", s, message))
+                .map(|s| refine_in_tagged_table::<TaskFile>(text, "tasks", s, message));
             let (line, column) = span.map_or((0, 0), |s| line_column(text, s.start));
             SceneError::Invalid {
                 path: path.to_path_buf(),
@@ -857,7 +905,7 @@ impl Scene {
         }
         let controller_span = file.controller.as_ref().map_or(0..0, |c| c.span());
         let mut c = file.controller.map(Spanned::into_inner).unwrap_or_default();
-        let tasks = file.tasks.map(task_specs).transpose();
+        let tasks = file.tasks.map(|t| task_specs(text, t)).transpose();
         let tasks = tasks.map_err(|(span, m)| invalid(span, m))?;
         let (control_points, whole_arm, control_points_span) =
             control_points(c.control_points.take(), &controller_span)
@@ -1105,9 +1153,11 @@ fn trajectory(
             duration: positive_at(duration, &at("duration"), "trajectory duration", invalid)?,
             to: Point3::from(finite3(&to, "to")?),
         },
-        other => {
-            TrajectorySpec::Absolute(absolute_path(other).map_err(|m| invalid(table.clone(), m))?)
-        }
+        other => TrajectorySpec::Absolute(absolute_path(other).map_err(|(key, m)| {
+            let mut path = vec!["trajectory"];
+            path.extend(key.iter().map(String::as_str));
+            invalid(key_span(text, &path).unwrap_or(table.clone()), m)
+        })?),
     })
 }
 
@@ -1252,13 +1302,18 @@ fn controller_links(
     })
 }
 
-/// An ellipse or a waypoint path of the file, checked.
-fn absolute_path(file: TrajectoryFile) -> Result<Trajectory, String> {
+/// An ellipse or a waypoint path of the file, checked; an error names the key at fault (a
+/// key of `[trajectory]`, or a key and an index into it).
+fn absolute_path(file: TrajectoryFile) -> Result<Trajectory, (Vec<String>, String)> {
+    let at = |key: &str, m: String| (vec![key.to_string()], m);
     let finite = |v: &[f64], what: &str| {
         if v.iter().all(|x| x.is_finite()) {
             Ok(())
         } else {
-            Err(format!("trajectory {what} must be finite numbers"))
+            Err(at(
+                what,
+                format!("trajectory {what} must be finite numbers"),
+            ))
         }
     };
     match file {
@@ -1274,16 +1329,25 @@ fn absolute_path(file: TrajectoryFile) -> Result<Trajectory, String> {
                 finite(x, what)?;
             }
             if Vector3::from(u).cross(&Vector3::from(v)).norm() < 1e-9 {
-                return Err("ellipse u and v must be non-zero and not parallel".into());
+                let key = if Vector3::from(u).norm() < 1e-9 {
+                    "u"
+                } else {
+                    "v"
+                };
+                return Err(at(
+                    key,
+                    "ellipse u and v must be non-zero and not parallel".into(),
+                ));
             }
             if !(period.is_finite() && period > 0.0) {
-                return Err(format!(
-                    "period must be a positive number of seconds, got {period}"
+                return Err(at(
+                    "period",
+                    format!("period must be a positive number of seconds, got {period}"),
                 ));
             }
             let laps = laps.unwrap_or(1.0);
             if laps.is_nan() || laps <= 0.0 {
-                return Err(format!("laps must be positive, got {laps}"));
+                return Err(at("laps", format!("laps must be positive, got {laps}")));
             }
             Ok(Trajectory::Ellipse {
                 centre: Point3::from(centre),
@@ -1297,15 +1361,26 @@ fn absolute_path(file: TrajectoryFile) -> Result<Trajectory, String> {
             })
         }
         TrajectoryFile::Waypoints { points, durations } => {
-            for p in &points {
-                finite(p, "points")?;
+            if let Some(i) = points.iter().position(|p| p.iter().any(|x| !x.is_finite())) {
+                return Err((
+                    vec!["points".into(), i.to_string()],
+                    format!("trajectory points[{i}] must be finite numbers"),
+                ));
             }
             let n = points.len();
+            let key = match durations.iter().position(|d| !(d.is_finite() && *d > 0.0)) {
+                _ if n < 2 => vec!["points".into()],
+                Some(i) if durations.len() + 1 == n => vec!["durations".into(), i.to_string()],
+                _ => vec!["durations".into()],
+            };
             Trajectory::waypoints(points.into_iter().map(Point3::from).collect(), &durations)
                 .ok_or_else(|| {
-                    format!(
-                        "waypoints: {n} points need {} positive segment durations, got {durations:?}",
-                        n.saturating_sub(1)
+                    (
+                        key,
+                        format!(
+                            "waypoints: {n} points need {} positive segment durations, got {durations:?}",
+                            n.saturating_sub(1)
+                        ),
                     )
                 })
         }
@@ -1313,6 +1388,8 @@ fn absolute_path(file: TrajectoryFile) -> Result<Trajectory, String> {
     }
 }
 
+/// The orientation path of a pose or orientation task (the start's when absent); an error is
+/// about its `durations`.
 fn orientation_target(file: Option<OrientationFile>) -> Result<OrientationTarget, String> {
     match file {
         None => Ok(OrientationTarget::HoldStart),
@@ -1329,38 +1406,57 @@ fn orientation_target(file: Option<OrientationFile>) -> Result<OrientationTarget
 
 /// The `[[tasks]]` entries as the controller's [`TaskSpec`]s, with their defaults: names by
 /// type, gains 4 1/s (position, pose, orientation), 2 (elevation), 1 (posture, centering).
-fn task_specs(list: Vec<Spanned<TaskFile>>) -> Result<Vec<TaskSpec>, (Range<usize>, String)> {
-    let gain = |kp: Option<f64>, default: f64, span: &Range<usize>| match kp.unwrap_or(default) {
-        k if k.is_finite() && k >= 0.0 => Ok(k),
-        k => Err((
-            span.clone(),
-            format!("task gain must be a number >= 0, got {k}"),
-        )),
-    };
+/// An error points at the key at fault in `text` (the entry when the key is not written).
+fn task_specs(
+    text: &str,
+    list: Vec<Spanned<TaskFile>>,
+) -> Result<Vec<TaskSpec>, (Range<usize>, String)> {
     let mut specs: Vec<TaskSpec> = Vec::with_capacity(list.len());
     let mut names: Vec<String> = Vec::with_capacity(list.len());
-    for entry in list {
+    for (i, entry) in list.into_iter().enumerate() {
         let span = entry.span();
-        let at = |m: String| (span.clone(), m);
-        let (name, spec) = match entry.into_inner() {
+        let index = i.to_string();
+        let at = |key: &[&str], m: String| {
+            let mut path = vec!["tasks", index.as_str()];
+            path.extend_from_slice(key);
+            (key_span(text, &path).unwrap_or(span.clone()), m)
+        };
+        let gain = |kp: Option<f64>, default: f64, key: &str| match kp.unwrap_or(default) {
+            k if k.is_finite() && k >= 0.0 => Ok(k),
+            k => Err(at(
+                &[key],
+                format!("task gain {key} must be a number >= 0, got {k}"),
+            )),
+        };
+        let offset_of = |o: Option<[f64; 3]>| match o {
+            Some(v) if v.iter().any(|x| !x.is_finite()) => Err(at(
+                &["offset"],
+                "task offset must be three finite numbers (m)".into(),
+            )),
+            o => Ok(o),
+        };
+        let orientation_of = |o: Option<OrientationFile>| {
+            orientation_target(o).map_err(|m| {
+                let key = key_span(text, &["tasks", &index, "orientation", "durations"])
+                    .map_or(vec!["orientation"], |_| vec!["orientation", "durations"]);
+                at(&key, m)
+            })
+        };
+        let (given_name, spec) = match entry.into_inner() {
             TaskFile::Position {
                 name,
                 link,
                 offset,
                 kp,
-            } => {
-                let name = name.unwrap_or_else(|| "end_effector".into());
-                let kp = gain(kp, 4.0, &span)?;
-                (
-                    name.clone(),
-                    TaskSpec::Position {
-                        name,
-                        link,
-                        offset,
-                        kp,
-                    },
-                )
-            }
+            } => (
+                name.clone(),
+                TaskSpec::Position {
+                    name: name.unwrap_or_else(|| "end_effector".into()),
+                    link,
+                    offset: offset_of(offset)?,
+                    kp: gain(kp, 4.0, "kp")?,
+                },
+            ),
             TaskFile::Pose {
                 name,
                 link,
@@ -1368,76 +1464,78 @@ fn task_specs(list: Vec<Spanned<TaskFile>>) -> Result<Vec<TaskSpec>, (Range<usiz
                 kp,
                 kp_orientation,
                 orientation,
-            } => {
-                let name = name.unwrap_or_else(|| "pose".into());
-                let (kp, kp_orientation) =
-                    (gain(kp, 4.0, &span)?, gain(kp_orientation, 4.0, &span)?);
-                let orientation = orientation_target(orientation).map_err(at)?;
-                (
-                    name.clone(),
-                    TaskSpec::Pose {
-                        name,
-                        link,
-                        offset,
-                        kp,
-                        kp_orientation,
-                        orientation,
-                    },
-                )
-            }
+            } => (
+                name.clone(),
+                TaskSpec::Pose {
+                    name: name.unwrap_or_else(|| "pose".into()),
+                    link,
+                    offset: offset_of(offset)?,
+                    kp: gain(kp, 4.0, "kp")?,
+                    kp_orientation: gain(kp_orientation, 4.0, "kp_orientation")?,
+                    orientation: orientation_of(orientation)?,
+                },
+            ),
             TaskFile::Orientation {
                 name,
                 link,
                 kp,
                 orientation,
-            } => {
-                let name = name.unwrap_or_else(|| "orientation".into());
-                let kp = gain(kp, 4.0, &span)?;
-                let orientation = orientation_target(orientation).map_err(at)?;
-                (
-                    name.clone(),
-                    TaskSpec::Orientation {
-                        name,
-                        link,
-                        kp,
-                        orientation,
-                    },
-                )
-            }
-            TaskFile::Elevation { name, from, to, kp } => {
-                let name = name.unwrap_or_else(|| "elevation".into());
-                let kp = gain(kp, 2.0, &span)?;
-                (name.clone(), TaskSpec::Elevation { name, from, to, kp })
-            }
+            } => (
+                name.clone(),
+                TaskSpec::Orientation {
+                    name: name.unwrap_or_else(|| "orientation".into()),
+                    link,
+                    kp: gain(kp, 4.0, "kp")?,
+                    orientation: orientation_of(orientation)?,
+                },
+            ),
+            TaskFile::Elevation { name, from, to, kp } => (
+                name.clone(),
+                TaskSpec::Elevation {
+                    name: name.unwrap_or_else(|| "elevation".into()),
+                    from,
+                    to,
+                    kp: gain(kp, 2.0, "kp")?,
+                },
+            ),
             TaskFile::Posture {
                 name,
                 joints,
                 q,
                 kp,
             } => {
-                let name = name.unwrap_or_else(|| "posture".into());
-                if q.iter().flatten().any(|v| !v.is_finite()) {
-                    return Err(at(format!("task `{name}`: q must be finite numbers")));
+                if let Some(j) = q.iter().flatten().position(|v| !v.is_finite()) {
+                    return Err(at(
+                        &["q", &j.to_string()],
+                        format!("task q[{j}] must be a finite number"),
+                    ));
                 }
-                let kp = gain(kp, 1.0, &span)?;
                 (
                     name.clone(),
                     TaskSpec::Posture {
-                        name,
+                        name: name.unwrap_or_else(|| "posture".into()),
                         joints,
                         q,
-                        kp,
+                        kp: gain(kp, 1.0, "kp")?,
                     },
                 )
             }
-            TaskFile::JointCentering { name, kp } => {
-                let name = name.unwrap_or_else(|| "joint_centering".into());
-                let kp = gain(kp, 1.0, &span)?;
-                (name.clone(), TaskSpec::JointCentering { name, kp })
-            }
+            TaskFile::JointCentering { name, kp } => (
+                name.clone(),
+                TaskSpec::JointCentering {
+                    name: name.unwrap_or_else(|| "joint_centering".into()),
+                    kp: gain(kp, 1.0, "kp")?,
+                },
+            ),
         };
+        let name = spec.name().to_string();
         if names.contains(&name) {
-            return Err(at(format!("two tasks are named `{name}`")));
+            let how = if given_name.is_some() {
+                ""
+            } else {
+                " (the default name of its type)"
+            };
+            return Err(at(&["name"], format!("two tasks are named `{name}`{how}")));
         }
         names.push(name);
         specs.push(spec);
