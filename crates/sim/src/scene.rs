@@ -936,14 +936,7 @@ impl Scene {
             .package_dirs
             .map(|p| p.into_inner().iter().map(|d| scene_dir.join(d)).collect())
             .unwrap_or_default();
-        let name = file.name.unwrap_or_else(|| {
-            path.file_stem()
-                .map_or("scene".into(), |s| s.to_string_lossy().into_owned())
-        });
-        let output = file.output.map_or_else(
-            || Path::new("logs").join(format!("{name}.mcap")),
-            PathBuf::from,
-        );
+        let (name, output) = name_and_output(path, file.name, file.output);
         Ok(Scene {
             path: path.to_path_buf(),
             text: text.to_string(),
@@ -978,6 +971,19 @@ impl Scene {
             },
         })
     }
+}
+
+/// `name` (default: the file's stem) and `output` (default: `logs/NAME.mcap`).
+fn name_and_output(path: &Path, name: Option<String>, output: Option<String>) -> (String, PathBuf) {
+    let name = name.unwrap_or_else(|| {
+        path.file_stem()
+            .map_or("scene".into(), |s| s.to_string_lossy().into_owned())
+    });
+    let output = output.map_or_else(
+        || Path::new("logs").join(format!("{name}.mcap")),
+        PathBuf::from,
+    );
+    (name, output)
 }
 
 /// The `[[obstacles]]`, at most [`MAX_OBSTACLES`], each valid, with unique names; and their
@@ -1421,113 +1427,9 @@ fn task_specs(
             path.extend_from_slice(key);
             (key_span(text, &path).unwrap_or(span.clone()), m)
         };
-        let gain = |kp: Option<f64>, default: f64, key: &str| match kp.unwrap_or(default) {
-            k if k.is_finite() && k >= 0.0 => Ok(k),
-            k => Err(at(
-                &[key],
-                format!("task gain {key} must be a number >= 0, got {k}"),
-            )),
-        };
-        let offset_of = |o: Option<[f64; 3]>| match o {
-            Some(v) if v.iter().any(|x| !x.is_finite()) => Err(at(
-                &["offset"],
-                "task offset must be three finite numbers (m)".into(),
-            )),
-            o => Ok(o),
-        };
-        let orientation_of = |o: Option<OrientationFile>| {
-            orientation_target(o).map_err(|m| {
-                let key = key_span(text, &["tasks", &index, "orientation", "durations"])
-                    .map_or(vec!["orientation"], |_| vec!["orientation", "durations"]);
-                at(&key, m)
-            })
-        };
-        let (given_name, spec) = match entry.into_inner() {
-            TaskFile::Position {
-                name,
-                link,
-                offset,
-                kp,
-            } => (
-                name.clone(),
-                TaskSpec::Position {
-                    name: name.unwrap_or_else(|| "end_effector".into()),
-                    link,
-                    offset: offset_of(offset)?,
-                    kp: gain(kp, 4.0, "kp")?,
-                },
-            ),
-            TaskFile::Pose {
-                name,
-                link,
-                offset,
-                kp,
-                kp_orientation,
-                orientation,
-            } => (
-                name.clone(),
-                TaskSpec::Pose {
-                    name: name.unwrap_or_else(|| "pose".into()),
-                    link,
-                    offset: offset_of(offset)?,
-                    kp: gain(kp, 4.0, "kp")?,
-                    kp_orientation: gain(kp_orientation, 4.0, "kp_orientation")?,
-                    orientation: orientation_of(orientation)?,
-                },
-            ),
-            TaskFile::Orientation {
-                name,
-                link,
-                kp,
-                orientation,
-            } => (
-                name.clone(),
-                TaskSpec::Orientation {
-                    name: name.unwrap_or_else(|| "orientation".into()),
-                    link,
-                    kp: gain(kp, 4.0, "kp")?,
-                    orientation: orientation_of(orientation)?,
-                },
-            ),
-            TaskFile::Elevation { name, from, to, kp } => (
-                name.clone(),
-                TaskSpec::Elevation {
-                    name: name.unwrap_or_else(|| "elevation".into()),
-                    from,
-                    to,
-                    kp: gain(kp, 2.0, "kp")?,
-                },
-            ),
-            TaskFile::Posture {
-                name,
-                joints,
-                q,
-                kp,
-            } => {
-                if let Some(j) = q.iter().flatten().position(|v| !v.is_finite()) {
-                    return Err(at(
-                        &["q", &j.to_string()],
-                        format!("task q[{j}] must be a finite number"),
-                    ));
-                }
-                (
-                    name.clone(),
-                    TaskSpec::Posture {
-                        name: name.unwrap_or_else(|| "posture".into()),
-                        joints,
-                        q,
-                        kp: gain(kp, 1.0, "kp")?,
-                    },
-                )
-            }
-            TaskFile::JointCentering { name, kp } => (
-                name.clone(),
-                TaskSpec::JointCentering {
-                    name: name.unwrap_or_else(|| "joint_centering".into()),
-                    kp: gain(kp, 1.0, "kp")?,
-                },
-            ),
-        };
+        let (given_name, spec) = task_spec(entry.into_inner(), &at, |key| {
+            key_span(text, &["tasks", &index, "orientation", key]).is_some()
+        })?;
         let name = spec.name().to_string();
         if names.contains(&name) {
             let how = if given_name.is_some() {
@@ -1541,6 +1443,127 @@ fn task_specs(
         specs.push(spec);
     }
     Ok(specs)
+}
+
+/// An error at a key path inside one `[[tasks]]` entry.
+type TaskKeyError<'a> = dyn Fn(&[&str], String) -> (Range<usize>, String) + 'a;
+
+/// One `[[tasks]]` entry: its name as written and its spec, errors through `at`;
+/// `orientation_has(key)`: the entry's orientation table writes `key`.
+fn task_spec(
+    file: TaskFile,
+    at: &TaskKeyError,
+    orientation_has: impl Fn(&str) -> bool,
+) -> Result<(Option<String>, TaskSpec), (Range<usize>, String)> {
+    let gain = |kp: Option<f64>, default: f64, key: &str| match kp.unwrap_or(default) {
+        k if k.is_finite() && k >= 0.0 => Ok(k),
+        k => Err(at(
+            &[key],
+            format!("task gain {key} must be a number >= 0, got {k}"),
+        )),
+    };
+    let offset_of = |o: Option<[f64; 3]>| match o {
+        Some(v) if v.iter().any(|x| !x.is_finite()) => Err(at(
+            &["offset"],
+            "task offset must be three finite numbers (m)".into(),
+        )),
+        o => Ok(o),
+    };
+    let orientation_of = |o: Option<OrientationFile>| {
+        orientation_target(o).map_err(|m| {
+            if orientation_has("durations") {
+                at(&["orientation", "durations"], m)
+            } else {
+                at(&["orientation"], m)
+            }
+        })
+    };
+    Ok(match file {
+        TaskFile::Position {
+            name,
+            link,
+            offset,
+            kp,
+        } => (
+            name.clone(),
+            TaskSpec::Position {
+                name: name.unwrap_or_else(|| "end_effector".into()),
+                link,
+                offset: offset_of(offset)?,
+                kp: gain(kp, 4.0, "kp")?,
+            },
+        ),
+        TaskFile::Pose {
+            name,
+            link,
+            offset,
+            kp,
+            kp_orientation,
+            orientation,
+        } => (
+            name.clone(),
+            TaskSpec::Pose {
+                name: name.unwrap_or_else(|| "pose".into()),
+                link,
+                offset: offset_of(offset)?,
+                kp: gain(kp, 4.0, "kp")?,
+                kp_orientation: gain(kp_orientation, 4.0, "kp_orientation")?,
+                orientation: orientation_of(orientation)?,
+            },
+        ),
+        TaskFile::Orientation {
+            name,
+            link,
+            kp,
+            orientation,
+        } => (
+            name.clone(),
+            TaskSpec::Orientation {
+                name: name.unwrap_or_else(|| "orientation".into()),
+                link,
+                kp: gain(kp, 4.0, "kp")?,
+                orientation: orientation_of(orientation)?,
+            },
+        ),
+        TaskFile::Elevation { name, from, to, kp } => (
+            name.clone(),
+            TaskSpec::Elevation {
+                name: name.unwrap_or_else(|| "elevation".into()),
+                from,
+                to,
+                kp: gain(kp, 2.0, "kp")?,
+            },
+        ),
+        TaskFile::Posture {
+            name,
+            joints,
+            q,
+            kp,
+        } => {
+            if let Some(j) = q.iter().flatten().position(|v| !v.is_finite()) {
+                return Err(at(
+                    &["q", &j.to_string()],
+                    format!("task q[{j}] must be a finite number"),
+                ));
+            }
+            (
+                name.clone(),
+                TaskSpec::Posture {
+                    name: name.unwrap_or_else(|| "posture".into()),
+                    joints,
+                    q,
+                    kp: gain(kp, 1.0, "kp")?,
+                },
+            )
+        }
+        TaskFile::JointCentering { name, kp } => (
+            name.clone(),
+            TaskSpec::JointCentering {
+                name: name.unwrap_or_else(|| "joint_centering".into()),
+                kp: gain(kp, 1.0, "kp")?,
+            },
+        ),
+    })
 }
 
 #[cfg(test)]
