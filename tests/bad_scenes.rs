@@ -73,11 +73,13 @@ fn the_seed_itself_runs() {
 #[test]
 fn missing_and_unknown_keys() {
     let s = seed();
+    // `robot` and `[trajectory]` are the required keys (tests/minimal_scene.rs).
+    let robot = s.lines().find(|l| l.starts_with("robot =")).unwrap();
     assert_bad(
         "missing",
-        &s.replace("dt = 0.001\n", ""),
+        &s.replace(&format!("{robot}\n"), ""),
         Some(1),
-        "missing field `dt`",
+        "missing field `robot`",
     );
     let unknown = s.replace("dt = 0.001\n", "dt = 0.001\nspeed = 3\n");
     assert_bad(
