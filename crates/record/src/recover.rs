@@ -7,6 +7,7 @@
 //! `status = recovered` with the ticks saved and the time of the last one.
 
 use super::{io_message, mcap_message};
+use mcap::McapError;
 use mcap::records::{MessageHeader, Metadata, Record};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::BTreeMap;
@@ -15,6 +16,10 @@ use std::path::{Path, PathBuf};
 
 /// A record, or a chunk's decompressed records, larger than this is treated as damage.
 const MAX_RECORD_BYTES: u64 = 256 << 20;
+
+/// Bytes read at a time: a damaged length asks for up to [`MAX_RECORD_BYTES`], and the buffer
+/// grows only as far as the input really goes.
+const READ_PIECE: usize = 1 << 16;
 
 /// What [`recover`] saved.
 #[derive(Clone, Debug, PartialEq)]
@@ -103,8 +108,8 @@ impl<W: Write + Seek> Copy<'_, W> {
         }
     }
 
-    /// One top-level record of the input.
-    fn record(&mut self, record: Record) -> Result<Next, RecoverError> {
+    /// One top-level record of the input, `raw` its bytes after the opcode and length.
+    fn record(&mut self, record: Record, raw: &[u8]) -> Result<Next, RecoverError> {
         match record {
             Record::Header(h) if self.writer.is_none() => {
                 let Some(output) = self.output.take() else {
@@ -139,11 +144,11 @@ impl<W: Write + Seek> Copy<'_, W> {
                 if self.writer.is_none() || header.uncompressed_size > MAX_RECORD_BYTES {
                     return Ok(Next::Stop);
                 }
-                let Ok(reader) = mcap::read::ChunkReader::new(header, &data) else {
-                    return Ok(Next::Stop);
-                };
                 // A chunk whose records do not all decode (a bad CRC, a cut) is not copied.
-                let Ok(records) = reader.collect::<Result<Vec<Record>, _>>() else {
+                if header.compression.is_empty() && !records_fit(&data) {
+                    return Ok(Next::Stop);
+                }
+                let Ok(records) = chunk_records(raw, header.uncompressed_size) else {
                     return Ok(Next::Stop);
                 };
                 self.done.chunks += 1;
@@ -293,12 +298,13 @@ pub fn recover<R: Read, W: Write + Seek>(
     while let Some(Ok(event)) = reader.next_event() {
         match event {
             LinearReadEvent::ReadRequest(n) => {
-                let got = read_some(&mut input, reader.insert(n)).map_err(|source| {
-                    RecoverError::Read {
-                        path: path.to_path_buf(),
-                        source,
-                    }
-                })?;
+                let got =
+                    read_some(&mut input, reader.insert(n.min(READ_PIECE))).map_err(|source| {
+                        RecoverError::Read {
+                            path: path.to_path_buf(),
+                            source,
+                        }
+                    })?;
                 reader.notify_read(got);
                 read += got as u64;
                 if got == 0 {
@@ -311,7 +317,7 @@ pub fn recover<R: Read, W: Write + Seek>(
                     break;
                 };
                 used += length;
-                if let Next::Stop = copy.record(record)? {
+                if let Next::Stop = copy.record(record, data)? {
                     break;
                 }
             }
@@ -319,6 +325,49 @@ pub fn recover<R: Read, W: Write + Seek>(
     }
     copy.done.lost_bytes = read.saturating_sub(used);
     copy.finish(path)
+}
+
+/// The records of a chunk (`body`: the chunk record without its opcode and length), none
+/// longer than the chunk's uncompressed size: `mcap::read::ChunkReader` has no such limit, and a
+/// damaged length inside a compressed chunk made it reserve that many bytes (up to 2^64) and
+/// abort.
+fn chunk_records(body: &[u8], uncompressed_size: u64) -> Result<Vec<Record<'static>>, McapError> {
+    let options = LinearReaderOptions::default()
+        .with_skip_start_magic(true)
+        .with_skip_end_magic(true)
+        .with_validate_chunk_crcs(true)
+        .with_record_length_limit(body.len().max(uncompressed_size as usize));
+    let mut reader = LinearReader::new_with_options(options);
+    let n = 9 + body.len();
+    let buf = reader.insert(n);
+    buf[0] = mcap::records::op::CHUNK;
+    buf[1..9].copy_from_slice(&(body.len() as u64).to_le_bytes());
+    buf[9..n].copy_from_slice(body);
+    reader.notify_read(n);
+    let mut records = Vec::new();
+    while let Some(event) = reader.next_event() {
+        match event? {
+            LinearReadEvent::ReadRequest(_) => reader.notify_read(0),
+            LinearReadEvent::Record { data, opcode } => {
+                records.push(mcap::parse_record(opcode, data)?.into_owned());
+            }
+        }
+    }
+    Ok(records)
+}
+
+/// Whether each record of an uncompressed chunk's `records` fits in what is left of it (the
+/// mcap reader subtracts a record's length from the rest of the chunk unchecked: an overflow,
+/// a panic with overflow checks).
+fn records_fit(mut records: &[u8]) -> bool {
+    while let Some((head, rest)) = records.split_first_chunk::<9>() {
+        let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
+        match usize::try_from(len) {
+            Ok(len) if len <= rest.len() => records = &rest[len..],
+            _ => return false,
+        }
+    }
+    records.is_empty()
 }
 
 fn read_some<R: Read>(input: &mut R, buf: &mut [u8]) -> std::io::Result<usize> {
