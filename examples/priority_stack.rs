@@ -53,8 +53,8 @@ pub fn run() -> Result<Outcome, PriorityError> {
 fn main() -> Result<(), PriorityError> {
     let o = run()?;
     println!("stack: x0 + x1 = 1 > x2 - x3 = 2 > 2 x0 + 2 x1 + x2 - x3 = 10 (n = 4)");
-    println!("x (TPM)       = {:.6?}", o.x);
-    println!("x (Siciliano–Slotine) = {:.6?}", o.x_ss);
+    println!("x (TPM)                = {:.6?}", o.x);
+    println!("x (Siciliano–Slotine)  = {:.6?}", o.x_ss);
     println!("F =");
     for row in o.f.row_iter() {
         let row: Vec<String> = row.iter().map(|v| format!("{v:9.6}")).collect();
