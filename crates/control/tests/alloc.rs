@@ -13,52 +13,59 @@ static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 /// The counter is one for the process: the tests of this file take turns.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Both policies and both solvers, an obstacle beside the elbow that brings tasks in and out,
-/// and a target that drives joints into their limits: 3,000 ticks, zero allocations.
+/// Both policies and both solvers, with and without `posture_gain`'s joint centring, an
+/// obstacle beside the elbow that brings tasks in and out, and a target that drives joints into
+/// their limits: 3,000 ticks, zero allocations.
 #[test]
 fn a_tick_allocates_nothing() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let chain = lwr4();
     let elbow = point_at(&chain, "link_4", [0.0; 3], &Q0);
     let ball = Spheres::one([elbow.x + 0.13, elbow.y - 0.075, elbow.z - 0.15], 0.04);
-    for solver in [SolverKind::Tpm, SolverKind::SicilianoSlotine] {
-        for policy in [Policy::Always, Policy::OnDanger] {
-            let cfg = ControllerConfig {
-                policy,
-                solver,
-                ..ControllerConfig::default()
-            };
-            let dt = cfg.dt;
-            let mut c = Controller::new(chain.clone(), cfg, seed_circle(&chain, &Q0)).unwrap();
-            let mut q = Q0.to_vec();
-            assert_eq!(
-                allocations_in(|| drop(std::hint::black_box(Box::new(1.0)))),
-                1,
-                "the counter counts"
-            );
-            let mut order_changes = 0;
-            let mut statuses = [0usize; 2];
-            let count = allocations_in(|| {
-                for k in 0..3000 {
-                    let r = c.step(k as f64 * dt, &q, &ball).unwrap();
-                    order_changes += usize::from(r.order_changed);
-                    let limited = r.position_limited.iter().any(|&l| l);
-                    assert_eq!(r.status.position_limited(), limited);
-                    assert_eq!(r.status.velocity_scaled(), r.velocity_scale < 1.0);
-                    statuses[usize::from(limited)] += 1;
-                    for (qi, v) in q.iter_mut().zip(r.qdot_cmd.iter()) {
-                        *qi += v * dt;
-                    }
+    let settings = [SolverKind::Tpm, SolverKind::SicilianoSlotine]
+        .into_iter()
+        .flat_map(|s| [Policy::Always, Policy::OnDanger].map(|p| (s, p)))
+        .flat_map(|(s, p)| [0.0, 2.0].map(|g| (s, p, g)));
+    for (solver, policy, posture_gain) in settings {
+        let cfg = ControllerConfig {
+            policy,
+            solver,
+            posture_gain,
+            ..ControllerConfig::default()
+        };
+        let dt = cfg.dt;
+        let mut c = Controller::new(chain.clone(), cfg, seed_circle(&chain, &Q0)).unwrap();
+        let mut q = Q0.to_vec();
+        assert_eq!(
+            allocations_in(|| drop(std::hint::black_box(Box::new(1.0)))),
+            1,
+            "the counter counts"
+        );
+        let mut order_changes = 0;
+        let mut statuses = [0usize; 2];
+        let count = allocations_in(|| {
+            for k in 0..3000 {
+                let r = c.step(k as f64 * dt, &q, &ball).unwrap();
+                order_changes += usize::from(r.order_changed);
+                let limited = r.position_limited.iter().any(|&l| l);
+                assert_eq!(r.status.position_limited(), limited);
+                assert_eq!(r.status.velocity_scaled(), r.velocity_scale < 1.0);
+                statuses[usize::from(limited)] += 1;
+                for (qi, v) in q.iter_mut().zip(r.qdot_cmd.iter()) {
+                    *qi += v * dt;
                 }
-            });
-            assert_eq!(count, 0, "{solver:?} {policy:?}: {count} allocations");
-            assert!(
-                statuses[0] > 0 && statuses[1] > 0,
-                "the run should have nominal and position-limited ticks: {statuses:?}"
-            );
-            if policy == Policy::OnDanger {
-                assert!(order_changes > 0, "the run should insert and remove tasks");
             }
+        });
+        assert_eq!(
+            count, 0,
+            "{solver:?} {policy:?} posture_gain {posture_gain}: {count} allocations"
+        );
+        assert!(
+            posture_gain > 0.0 || (statuses[0] > 0 && statuses[1] > 0),
+            "the run should have nominal and position-limited ticks: {statuses:?}"
+        );
+        if policy == Policy::OnDanger {
+            assert!(order_changes > 0, "the run should insert and remove tasks");
         }
     }
 }
