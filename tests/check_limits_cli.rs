@@ -145,3 +145,33 @@ fn a_run_is_checked_against_its_limits() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("Cargo.toml"));
 }
+
+/// Logs damaged as the recover fuzz target found them (fuzz/seeds/recover/crash-*): the `mcap`
+/// reader panicked on an attachment shorter than its header (exit 101); each is now an error
+/// line naming the file, exit 2.
+#[test]
+fn a_damaged_log_is_an_error_not_a_panic() {
+    let seeds = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/recover");
+    let mut damaged = 0;
+    for entry in std::fs::read_dir(&seeds).unwrap() {
+        let path = entry.unwrap().path();
+        if !path
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .starts_with("crash-")
+        {
+            continue;
+        }
+        let out = tpm(&["check-limits", path.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{}: {err}", path.display());
+        assert!(
+            err.starts_with("error: ") && err.lines().count() == 1,
+            "{err}"
+        );
+        assert!(err.contains(path.to_str().unwrap()), "{err}");
+        damaged += 1;
+    }
+    assert!(damaged >= 3);
+}

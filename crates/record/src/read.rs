@@ -83,6 +83,7 @@ impl CommandLog {
             path: path.to_path_buf(),
             source,
         };
+        crate::recover::check_damage(&bytes).map_err(mcap_error)?;
         let mut log = CommandLog::default();
         let start_ns = |run: &BTreeMap<String, String>| -> u64 {
             run.get("start_offset_ns")

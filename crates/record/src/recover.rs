@@ -8,7 +8,7 @@
 
 use super::{io_message, mcap_message};
 use mcap::McapError;
-use mcap::records::{MessageHeader, Metadata, Record};
+use mcap::records::{ChunkHeader, MessageHeader, Metadata, Record};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::BTreeMap;
 use std::io::{Read, Seek, Write};
@@ -145,10 +145,7 @@ impl<W: Write + Seek> Copy<'_, W> {
                     return Ok(Next::Stop);
                 }
                 // A chunk whose records do not all decode (a bad CRC, a cut) is not copied.
-                if header.compression.is_empty() && !records_fit(&data) {
-                    return Ok(Next::Stop);
-                }
-                let Ok(records) = chunk_records(raw, header.uncompressed_size) else {
+                let Ok(records) = chunk_records(raw, &header, &data) else {
                     return Ok(Next::Stop);
                 };
                 self.done.chunks += 1;
@@ -313,7 +310,7 @@ pub fn recover<R: Read, W: Write + Seek>(
             }
             LinearReadEvent::Record { data, opcode } => {
                 let length = data.len() as u64 + 9;
-                let Ok(record) = mcap::parse_record(opcode, data) else {
+                let Ok(record) = parse_record(opcode, data) else {
                     break;
                 };
                 used += length;
@@ -327,11 +324,19 @@ pub fn recover<R: Read, W: Write + Seek>(
     copy.finish(path)
 }
 
-/// The records of a chunk (`body`: the chunk record without its opcode and length), none
-/// longer than the chunk's uncompressed size: `mcap::read::ChunkReader` has no such limit, and a
-/// damaged length inside a compressed chunk made it reserve that many bytes (up to 2^64) and
-/// abort.
-fn chunk_records(body: &[u8], uncompressed_size: u64) -> Result<Vec<Record<'static>>, McapError> {
+/// The records of a chunk (`body`: the chunk record without its opcode and length; `header`
+/// and `payload` as parsed from it), none longer than the chunk's uncompressed size (mcap's
+/// `ChunkReader` has no such limit: a damaged length inside a compressed chunk made it reserve
+/// that many bytes, up to 2^64, and abort) and, uncompressed, each within the chunk.
+fn chunk_records(
+    body: &[u8],
+    header: &ChunkHeader,
+    payload: &[u8],
+) -> Result<Vec<Record<'static>>, McapError> {
+    if header.compression.is_empty() && !records_fit(payload) {
+        return Err(McapError::UnexpectedEoc);
+    }
+    let uncompressed_size = header.uncompressed_size;
     let options = LinearReaderOptions::default()
         .with_skip_start_magic(true)
         .with_skip_end_magic(true)
@@ -349,11 +354,66 @@ fn chunk_records(body: &[u8], uncompressed_size: u64) -> Result<Vec<Record<'stat
         match event? {
             LinearReadEvent::ReadRequest(_) => reader.notify_read(0),
             LinearReadEvent::Record { data, opcode } => {
-                records.push(mcap::parse_record(opcode, data)?.into_owned());
+                records.push(parse_record(opcode, data)?.into_owned());
             }
         }
     }
     Ok(records)
+}
+
+/// `mcap::parse_record`, except that an attachment shorter than its own header is an error:
+/// mcap 0.26 slices it out of bounds (a panic).
+fn parse_record(opcode: u8, data: &[u8]) -> Result<Record<'_>, McapError> {
+    let needed = attachment_size(data);
+    if opcode == mcap::records::op::ATTACHMENT && needed > data.len() {
+        return Err(McapError::BadAttachmentLength {
+            header: needed as u64,
+            available: data.len() as u64,
+        });
+    }
+    mcap::parse_record(opcode, data)
+}
+
+/// Bytes an attachment record's `body` needs for its header (log_time, create_time, name,
+/// media_type, data_len) and the CRC after it.
+fn attachment_size(body: &[u8]) -> usize {
+    let u32_at = |at: usize| {
+        body.get(at..at + 4).map_or(0, |b| {
+            u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize
+        })
+    };
+    let name = u32_at(16);
+    24 + name + u32_at(20 + name) + 8 + 4
+}
+
+/// Checks that the `mcap` crate's readers (`MessageStream`, `read::LinearReader`) can take
+/// `bytes` without a panic or an abort: mcap 0.26 slices an attachment shorter than its header
+/// out of bounds, reserves whatever length a record inside a compressed chunk claims, and
+/// overflows on a record that runs past an uncompressed chunk. The first such record is the
+/// error (the readers report every other damage themselves).
+pub fn check_damage(bytes: &[u8]) -> Result<(), McapError> {
+    let options = LinearReaderOptions::default()
+        .with_emit_chunks(true)
+        .with_skip_end_magic(true)
+        .with_record_length_limit(MAX_RECORD_BYTES as usize);
+    let mut reader = LinearReader::new_with_options(options);
+    reader.insert(bytes.len()).copy_from_slice(bytes);
+    reader.notify_read(bytes.len());
+    while let Some(event) = reader.next_event() {
+        match event? {
+            LinearReadEvent::ReadRequest(_) => reader.notify_read(0),
+            LinearReadEvent::Record { data, opcode } => {
+                if let Record::Chunk {
+                    header,
+                    data: inner,
+                } = parse_record(opcode, data)?
+                {
+                    chunk_records(data, &header, &inner)?;
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Whether each record of an uncompressed chunk's `records` fits in what is left of it (the

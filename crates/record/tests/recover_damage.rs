@@ -1,7 +1,8 @@
 //! `recover` on damaged logs the fuzzer found (fuzz/seeds/recover/crash-*): a log whose good
-//! chunks are followed by a chunk with a record length no chunk can hold. Each must keep the
-//! good chunks and drop the damaged one, without reserving the claimed bytes (an abort) or
-//! overflowing (a panic). The damaged chunks are built by hand, byte by byte, after the MCAP
+//! chunks are followed by a chunk with a record length no chunk can hold, or by a record too
+//! short for its own header. Each must keep the good chunks and drop the damaged record,
+//! without reserving the claimed bytes (an abort), overflowing or slicing out of bounds (a
+//! panic). The damaged chunks are built by hand, byte by byte, after the MCAP
 //! spec: not by the `mcap` crate whose reader is under test.
 
 use record::recover::recover;
@@ -9,6 +10,7 @@ use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::path::Path;
 
+const ATTACHMENT: u8 = 0x09;
 const CHUNK: u8 = 0x06;
 const DATA_END: u8 = 0x0F;
 const MESSAGE: u8 = 0x05;
@@ -151,6 +153,21 @@ fn an_uncompressed_chunk_whose_record_runs_into_its_padding_is_dropped_without_o
 }
 
 #[test]
+fn an_attachment_shorter_than_its_own_header_ends_the_recovery_without_a_panic() {
+    let mut log = good_prefix();
+    let reference = recovered(&log);
+    // log_time, create_time, name "", media_type "", data_len: 32 bytes of header and no room
+    // for the CRC after it (mcap's parser sliced body[32..28]).
+    log.extend(record(ATTACHMENT, &[0; 32]));
+    let done = recovered(&log);
+    let lost = record::recover::Recovered {
+        lost_bytes: 9 + 32,
+        ..reference
+    };
+    assert_eq!(done, lost, "what came before is kept, the record counts as lost");
+}
+
+#[test]
 fn the_fuzzers_crash_inputs_recover_without_a_panic() {
     let seeds = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/recover");
     let mut crashes = 0;
@@ -173,5 +190,5 @@ fn the_fuzzers_crash_inputs_recover_without_a_panic() {
         );
         crashes += 1;
     }
-    assert!(crashes >= 2, "the crash inputs are in {}", seeds.display());
+    assert!(crashes >= 3, "the crash inputs are in {}", seeds.display());
 }
