@@ -79,6 +79,7 @@ pub struct SnsSolver {
     sol: SnsSolution,
     fixed: Vec<Option<f64>>,
     level_fixed: Vec<Option<f64>>,
+    saved_fixed: Vec<Option<f64>>,
     best_fixed: Vec<Option<f64>>,
     x_full: Vec<f64>,
     x_a: Vec<f64>,
@@ -98,6 +99,10 @@ pub struct SnsSolver {
     rest_on: bool,
     full: Option<Stack>,
     rtol: f64,
+    /// The levels run on the stack of the unbounded solve ([`SnsSolution::unbounded`]).
+    known_full: bool,
+    /// The solver's last solve is that of the accepted full stack.
+    solved_final: bool,
 }
 
 impl SnsSolver {
@@ -115,6 +120,7 @@ impl SnsSolver {
             },
             fixed: vec![None; n],
             level_fixed: vec![None; n],
+            saved_fixed: vec![None; n],
             best_fixed: vec![None; n],
             x_full: vec![0.0; n],
             x_a: vec![0.0; n],
@@ -130,6 +136,8 @@ impl SnsSolver {
             rest_on: false,
             full: Some(Stack::new(n, max_rows + n, max_tasks + 1)),
             rtol: RESIDUAL_RTOL,
+            known_full: false,
+            solved_final: false,
         }
     }
 
@@ -285,6 +293,8 @@ impl SnsSolver {
             self.dropped[l] = false;
         }
         let (lo_d, hi_d) = (std::mem::take(&mut self.lo), std::mem::take(&mut self.hi));
+        // Unshifted, the levels' stack is the one solved above, and its solution is known.
+        self.known_full = from.is_none();
         let result = self.levels(kind, &shifted, damping, &lo_d, &hi_d);
         (self.lo, self.hi, self.shifted) = (lo_d, hi_d, Some(shifted));
         result?;
@@ -311,12 +321,15 @@ impl SnsSolver {
         for j in 0..n {
             self.x_accepted[j] = 0.0_f64.clamp(lo[j], hi[j]);
         }
+        self.solved_final = false;
         for k in 0..l {
             self.level(kind, stack, damping, lo, hi, k)?;
         }
-        self.build(stack, l, None);
-        self.solver.solve(kind, &self.work, damping)?;
-        self.sol.solves += 1;
+        if !self.solved_final {
+            self.build(stack, l, None);
+            self.solver.solve(kind, &self.work, damping)?;
+            self.sol.solves += 1;
+        }
         Ok(())
     }
 
@@ -337,23 +350,48 @@ impl SnsSolver {
         let tol = |stack: &Stack, i: usize| RESIDUAL_ATOL + rtol * stack.task_b(i).norm();
         // What task k can reach under the higher tasks without saturations: a saturation
         // that leaves it short of this (rank lost among the free variables) ends the level.
-        self.fixed.fill(None);
-        self.build(stack, k + 1, None);
-        self.fixed.copy_from_slice(&self.level_fixed);
-        let x = self.solver.solve(kind, &self.work, damping)?.x();
-        self.sol.solves += 1;
-        self.x_full.copy_from_slice(x.as_slice());
-        let reachable = self.residual(stack, k, &self.x_full, 1.0);
+        // Solved only when task k misses its own target (it cannot do better than zero). With
+        // nothing saturated yet it is x_full itself, and with every higher task met as well,
+        // at the last level x_full is the unbounded solution (already outside the box).
+        let free = self.fixed.iter().all(Option::is_none);
+        let unbounded = free
+            && self.known_full
+            && k + 1 == stack.len()
+            && (0..k).all(|i| !self.dropped[i] && self.sol.scales[i] == 1.0);
+        let mut reachable: Option<f64> = None;
+        // Whether the solver holds x_full's solve (not so for a reused unbounded solution).
+        let mut held = false;
+        let mut first = true;
         loop {
             // x_full: tasks 0..=k at their targets.
-            self.build(stack, k + 1, None);
-            let x = self.solver.solve(kind, &self.work, damping)?.x();
-            self.sol.solves += 1;
-            for j in 0..n {
-                self.x_full[j] = self.fixed[j].unwrap_or(x[j]);
+            if std::mem::take(&mut first) && unbounded {
+                self.x_full.copy_from_slice(&self.sol.unbounded);
+            } else {
+                self.build(stack, k + 1, None);
+                let x = self.solver.solve(kind, &self.work, damping)?.x();
+                self.sol.solves += 1;
+                for j in 0..n {
+                    self.x_full[j] = self.fixed[j].unwrap_or(x[j]);
+                }
+                held = true;
             }
             let rk = self.residual(stack, k, &self.x_full, 1.0);
-            let broken = rk > reachable + tol(stack, k)
+            if free && reachable.is_none() {
+                reachable = Some(rk);
+            }
+            let tol_k = tol(stack, k);
+            let short = rk > tol_k
+                && rk
+                    > tol_k
+                        + match reachable {
+                            Some(r) => r,
+                            None => {
+                                held = false;
+                                let r = self.reachable(kind, stack, damping, k)?;
+                                *reachable.insert(r)
+                            }
+                        };
+            let broken = short
                 || (0..k).any(|i| {
                     !self.dropped[i]
                         && self.residual(stack, i, &self.x_full, self.sol.scales[i])
@@ -366,6 +404,8 @@ impl SnsSolver {
                 self.sol.scales[k] = 1.0;
                 self.x_accepted.copy_from_slice(&self.x_full);
                 self.reference[k] = rk;
+                // The solver holds this solve: at the last level it is the final one.
+                self.solved_final = held && k + 1 == stack.len();
                 return Ok(());
             }
             // x_a: task k held at zero; x(s) = x_a + s (x_full - x_a).
@@ -429,6 +469,25 @@ impl SnsSolver {
             self.fixed.copy_from_slice(&self.level_fixed);
         }
         Ok(())
+    }
+
+    /// Task k's residual under the higher tasks (accepted scales and drops) with no variable
+    /// saturated.
+    fn reachable(
+        &mut self,
+        kind: SolverKind,
+        stack: &Stack,
+        damping: &Damping,
+        k: usize,
+    ) -> Result<f64, PriorityError> {
+        self.saved_fixed.copy_from_slice(&self.fixed);
+        self.fixed.fill(None);
+        self.build(stack, k + 1, None);
+        self.fixed.copy_from_slice(&self.saved_fixed);
+        let x = self.solver.solve(kind, &self.work, damping)?.x();
+        self.sol.solves += 1;
+        self.x_a.copy_from_slice(x.as_slice());
+        Ok(self.residual(stack, k, &self.x_a, 1.0))
     }
 
     /// `work` = the first `len` tasks of `stack` with the accepted scales, dropped tasks
@@ -513,6 +572,24 @@ mod tests {
         for (v, e) in r.x().iter().zip([0.5, 1.25, 1.25]) {
             assert!((v - e).abs() < 1e-12, "{:?}", r.x());
         }
+    }
+
+    /// Task 0 fits; task 1's minimum-norm solution leaves the box, which one saturation
+    /// mends. The last level starts from the unbounded solution, the lazy reachability test
+    /// needs no solve (task 1 meets its target), and the accepted last level is the final
+    /// solve: four solves (fast path, level 0, x_a, the saturated level 1), not eight.
+    #[test]
+    fn a_lowest_task_mended_by_one_saturation_takes_four_solves() {
+        let mut st = Stack::new(3, 3, 2);
+        st.push(dmatrix![1.0, 0.0, 0.0].as_view(), &[0.5]).unwrap();
+        st.push(dmatrix![0.0, 1.0, 1.0].as_view(), &[3.0]).unwrap();
+        let r = solve(&st, &[-INF; 3], &[INF, 1.0, 2.5]);
+        for (v, e) in r.x().iter().zip([0.5, 1.0, 2.0]) {
+            assert!((v - e).abs() < 1e-12, "{:?}", r.x());
+        }
+        assert_eq!(r.saturated(), &[false, true, false]);
+        assert_eq!(r.scales(), &[1.0, 1.0]);
+        assert_eq!(r.solves(), 4);
     }
 
     #[test]
