@@ -19,7 +19,7 @@ use crate::tasks::{
 use crate::trajectory::{Target, Trajectory};
 use kinematics::{Chain, FrameId, KinematicsData, forward_kinematics};
 use nalgebra::{DMatrix, DVector, Point3, Vector3};
-use priority::{SnsSolver, Stack};
+use priority::{RowProjection, SnsSolver, Stack};
 use std::ops::Range;
 
 /// Index of the end-effector and elevation tasks in the report's stack ([`report_stack`]);
@@ -58,10 +58,9 @@ pub struct Controller {
     /// The joint-centring rates of the tick; then the part of the command's change below the
     /// top task.
     rest: Vec<f64>,
-    /// The top task alone, for the acceleration limits, and an unbounded box.
-    top: Stack,
-    unbounded_lo: Vec<f64>,
-    unbounded_hi: Vec<f64>,
+    /// The projection onto the top task's rows, for the acceleration limits, and its result.
+    top: RowProjection,
+    d_top: Vec<f64>,
     ticks: u64,
     stack: Stack,
     /// The box-bounded solve (SNS) of the stack, and of the old order during a transition.
@@ -484,9 +483,8 @@ impl Controller {
             bounds: JointBox::new(n),
             qddot_previous: vec![0.0; n],
             rest: vec![0.0; n],
-            top: Stack::new(n, max_rows, 1),
-            unbounded_lo: vec![f64::NEG_INFINITY; n],
-            unbounded_hi: vec![f64::INFINITY; n],
+            top: RowProjection::new(n, max_rows),
+            d_top: vec![0.0; n],
             ticks: 0,
             stack: Stack::new(n, max_rows, n_tasks),
             sns: SnsSolver::new(n, max_rows, n_tasks).with_tolerance(SATURATION_RTOL),
@@ -778,7 +776,7 @@ impl Controller {
 
     /// The acceleration (and jerk) limits on the change `d = x - u_{t-1}` of the command, the
     /// top task first: `d_top` is the least change giving the stack's top task the same rate
-    /// (`A_1^# A_1 d`), scaled into the bands first, then the rest of `d`
+    /// (`A_1^+ A_1 d`, the projection onto its rows), scaled into the bands first, then the rest of `d`
     /// ([`MotionLimits::limit_change`] each), so the top task keeps its rate where the band
     /// allows and the lower tasks lag. The result is kept inside the tick's box where the band
     /// meets it.
@@ -796,32 +794,21 @@ impl Controller {
         let Some(&top) = rec.order.first() else {
             return Ok(());
         };
-        let rows = self.rows[top].clone();
-        self.top.clear();
-        let (mut a, mut b) = self.top.push_rows(rows.len())?;
-        for (r, row) in self.rows_a[rows.start * n..rows.end * n]
-            .chunks_exact(n)
-            .enumerate()
-        {
-            b[r] = row
-                .iter()
-                .zip(x.iter().zip(prev))
-                .map(|(a, (x, p))| a * (x - p))
-                .sum();
-            for (c, v) in row.iter().enumerate() {
-                a[(r, c)] = *v;
-            }
+        if !self.motion_limits.is_active() {
+            rec.acceleration_scale = 1.0;
+            return Ok(());
         }
-        let d_top = self
-            .sns_old
-            .solve(
-                self.config.solver,
-                &self.top,
-                &self.config.damping,
-                &self.unbounded_lo,
-                &self.unbounded_hi,
-            )?
-            .x();
+        // d_top = A_1^+ A_1 d: the rest of the change reuses `rest`.
+        for (r, (x, p)) in self.rest.iter_mut().zip(x.iter().zip(prev)) {
+            *r = x - p;
+        }
+        let rows = self.rows[top].clone();
+        self.top.project(
+            &self.rows_a[rows.start * n..rows.end * n],
+            &self.rest,
+            &mut self.d_top,
+        )?;
+        let d_top = &self.d_top;
         // rest = x - (prev + d_top); first prev + d_top into the bands, then the rest.
         for (j, r) in self.rest.iter_mut().enumerate() {
             *r = x[j] - prev[j] - d_top[j];

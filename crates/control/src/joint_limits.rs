@@ -154,6 +154,13 @@ impl MotionLimits {
         Self { joints, margin }
     }
 
+    /// Whether any joint has an acceleration or jerk limit (else the bands are unbounded).
+    pub fn is_active(&self) -> bool {
+        self.joints
+            .iter()
+            .any(|l| l.acceleration.is_finite() || l.jerk.is_finite())
+    }
+
     /// The position refinement alone (braking at `A / 2`), for telling which bound holds a
     /// joint.
     pub fn braking(&self, j: usize, q: f64) -> (f64, f64) {

@@ -75,3 +75,30 @@ fn the_command_is_continuous_across_a_forced_reordering() {
         "blended {blended}, instant {instant}"
     );
 }
+
+/// Without acceleration or jerk limits there is nothing to split the change of the command
+/// for: a tick with no saturated joint and no blend sends the solver's solution bit for bit
+/// (the top task's share is not taken out and put back, which rounds).
+#[test]
+fn without_acceleration_limits_an_unsaturated_tick_sends_the_solution_unchanged() {
+    let config = ControllerConfig {
+        policy: Policy::OnDanger,
+        limits: LimitsSpec::none(),
+        transition: 0.0,
+        ..ControllerConfig::default()
+    };
+    let mut checked = 0;
+    common::closed_loop(
+        config,
+        seed_circle(&lwr4(), &Q0),
+        &mut |_| Spheres::one([-0.6, -0.6, 0.2], 0.04),
+        2.0,
+        |record, _q| {
+            if !record.saturated.iter().any(|&s| s) && record.velocity_scale == 1.0 {
+                assert_eq!(record.qdot_cmd, record.qdot_solver, "t = {}", record.t);
+                checked += 1;
+            }
+        },
+    );
+    assert!(checked > 1000, "{checked} unsaturated ticks");
+}

@@ -6,6 +6,7 @@ mod error;
 mod jacobi;
 #[cfg(feature = "json")]
 pub mod json;
+mod projection;
 mod sns;
 mod solver;
 mod ss;
@@ -15,6 +16,7 @@ mod vocabulary;
 
 pub use damping::Damping;
 pub use error::PriorityError;
+pub use projection::RowProjection;
 pub use sns::{RESIDUAL_ATOL, RESIDUAL_RTOL, SnsSolution, SnsSolver};
 pub use solver::{RANK_RTOL, Solution, Solver, SolverKind, TaskState};
 pub use stack::Stack;
