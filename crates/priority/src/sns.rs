@@ -32,6 +32,9 @@ pub const RESIDUAL_RTOL: f64 = 1e-6;
 /// The absolute part of the saturation tolerance.
 pub const RESIDUAL_ATOL: f64 = 1e-9;
 
+/// A variable reaching a bound: its index, the s (or excess) at which, and the bound.
+type Hit = (usize, f64, f64);
+
 /// The result of [`SnsSolver::solve`].
 #[derive(Clone, Debug)]
 pub struct SnsSolution {
@@ -415,34 +418,7 @@ impl SnsSolver {
             for j in 0..n {
                 self.x_a[j] = self.fixed[j].unwrap_or(x[j]);
             }
-            let (mut s_min, mut s_max) = (0.0_f64, 1.0_f64);
-            let mut critical: Option<(usize, f64, f64)> = None;
-            let mut worst: Option<(usize, f64, f64)> = None;
-            for j in (0..n).filter(|&j| self.fixed[j].is_none()) {
-                let (a, d) = (self.x_a[j], self.x_full[j] - self.x_a[j]);
-                let excess = (self.x_full[j] - hi[j]).max(lo[j] - self.x_full[j]);
-                if excess > 0.0 && worst.is_none_or(|w| excess > w.1) {
-                    let bound = if self.x_full[j] > hi[j] { hi[j] } else { lo[j] };
-                    worst = Some((j, excess, bound));
-                }
-                if d == 0.0 {
-                    if a < lo[j] || a > hi[j] {
-                        s_min = f64::INFINITY;
-                    }
-                    continue;
-                }
-                let (to_lo, to_hi) = ((lo[j] - a) / d, (hi[j] - a) / d);
-                let (enter, leave, bound) = if d > 0.0 {
-                    (to_lo, to_hi, hi[j])
-                } else {
-                    (to_hi, to_lo, lo[j])
-                };
-                s_min = s_min.max(enter);
-                if leave < 1.0 && critical.is_none_or(|c| leave < c.1) {
-                    critical = Some((j, leave, bound));
-                }
-                s_max = s_max.min(leave);
-            }
+            let (s_min, s_max, critical, worst) = self.scan(lo, hi);
             if s_min <= s_max && s_max > best_scale {
                 best_scale = s_max;
                 self.best_fixed.copy_from_slice(&self.fixed);
@@ -469,6 +445,42 @@ impl SnsSolver {
             self.fixed.copy_from_slice(&self.level_fixed);
         }
         Ok(())
+    }
+
+    /// Along `x(s) = x_a + s (x_full - x_a)`, over the free variables: the range `[s_min,
+    /// s_max]` of s inside the box, the critical variable (the first to reach its bound as s
+    /// grows, with that s and the bound) and the one furthest out at `s = 1` (with its excess
+    /// and bound).
+    fn scan(&self, lo: &[f64], hi: &[f64]) -> (f64, f64, Option<Hit>, Option<Hit>) {
+        let (mut s_min, mut s_max) = (0.0_f64, 1.0_f64);
+        let mut critical: Option<Hit> = None;
+        let mut worst: Option<Hit> = None;
+        for j in (0..self.fixed.len()).filter(|&j| self.fixed[j].is_none()) {
+            let (a, d) = (self.x_a[j], self.x_full[j] - self.x_a[j]);
+            let excess = (self.x_full[j] - hi[j]).max(lo[j] - self.x_full[j]);
+            if excess > 0.0 && worst.is_none_or(|w| excess > w.1) {
+                let bound = if self.x_full[j] > hi[j] { hi[j] } else { lo[j] };
+                worst = Some((j, excess, bound));
+            }
+            if d == 0.0 {
+                if a < lo[j] || a > hi[j] {
+                    s_min = f64::INFINITY;
+                }
+                continue;
+            }
+            let (to_lo, to_hi) = ((lo[j] - a) / d, (hi[j] - a) / d);
+            let (enter, leave, bound) = if d > 0.0 {
+                (to_lo, to_hi, hi[j])
+            } else {
+                (to_hi, to_lo, lo[j])
+            };
+            s_min = s_min.max(enter);
+            if leave < 1.0 && critical.is_none_or(|c| leave < c.1) {
+                critical = Some((j, leave, bound));
+            }
+            s_max = s_max.min(leave);
+        }
+        (s_min, s_max, critical, worst)
     }
 
     /// Task k's residual under the higher tasks (accepted scales and drops) with no variable
