@@ -88,6 +88,38 @@ fn bench(c: &mut Criterion) {
         let mut controller = Controller::new(chain.clone(), cfg, circle.clone()).unwrap();
         follow(&mut group, name, &mut controller, &ball);
     }
+    // The report's stack with a pose task (position and orientation, 6 rows) for the position
+    // task: issue 12's pose-task tick.
+    let d = ControllerConfig::default();
+    let pose_stack = vec![
+        control::TaskSpec::Pose {
+            name: "pose".into(),
+            link: None,
+            offset: None,
+            kp: d.kp_ee,
+            kp_orientation: d.kp_ee,
+            orientation: control::OrientationTarget::HoldStart,
+        },
+        control::TaskSpec::Elevation {
+            name: "elevation".into(),
+            from: None,
+            to: None,
+            kp: d.kp_elevation,
+        },
+    ];
+    let cfg = ControllerConfig {
+        policy: Policy::OnDanger,
+        control_points: control::ControlPointSpec::report_set(),
+        tasks: Some(pose_stack),
+        ..ControllerConfig::default()
+    };
+    let mut controller = Controller::new(chain.clone(), cfg, circle.clone()).unwrap();
+    follow(
+        &mut group,
+        "pose_task_on_danger_tpm",
+        &mut controller,
+        &ball,
+    );
     for (name, policy, solver, points) in [
         (
             "seed_report_points_on_danger_tpm",

@@ -20,6 +20,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Unit, Vector3};
 use parry3d_f64::math::{Matrix, Pose, Vector};
 use parry3d_f64::query::intersection_test;
 use parry3d_f64::shape::SharedShape;
+use parry3d_f64::transformation::vhacd::VHACDParameters;
 use rapier3d_f64::dynamics::{
     GenericJoint, JointAxesMask, JointAxis, MassProperties, MotorModel, MultibodyIndex,
     RigidBodyBuilder, RigidBodyHandle,
@@ -397,8 +398,14 @@ fn na_mat(m: &Matrix3<f64>) -> Matrix {
     )
 }
 
-/// A URDF collision geometry as a parry shape plus its pose in the geometry's frame; a mesh
-/// becomes the convex hull of its vertices (loaded by `kinematics::load_meshes`).
+/// A hull more than this times the volume of its (closed) mesh is too coarse: a link with a
+/// waist, such as the UR5's upper arm and forearm, whose hull fills the waist.
+pub const COARSE_HULL: f64 = 1.25;
+
+/// A URDF collision geometry as a parry shape plus its pose in the geometry's frame. A mesh
+/// becomes the convex hull of its vertices (loaded by `kinematics::load_meshes`), or, where
+/// that hull is too coarse ([`COARSE_HULL`]), a convex decomposition (parry's V-HACD at a
+/// voxel resolution of 32): a compound of hulls of the mesh's parts.
 pub(crate) fn collision_shape(g: &Geometry) -> Result<(SharedShape, Pose), String> {
     if let Shape::Mesh { filename, .. } = &g.shape {
         let mesh = g
@@ -417,9 +424,34 @@ pub(crate) fn collision_shape(g: &Geometry) -> Result<(SharedShape, Pose), Strin
                 mesh.path.display()
             )
         })?;
+        let volume = enclosed_volume(mesh);
+        if volume > 0.0 && hull.mass_properties(1.0).mass() > COARSE_HULL * volume {
+            let params = VHACDParameters {
+                resolution: 32,
+                ..VHACDParameters::default()
+            };
+            let parts =
+                SharedShape::convex_decomposition_with_params(&points, &mesh.triangles, &params);
+            return Ok((parts, Pose::IDENTITY));
+        }
         return Ok((hull, Pose::IDENTITY));
     }
     Ok(urdf_shape(&g.shape).expect("meshes handled above"))
+}
+
+/// The volume a closed triangle mesh encloses (divergence theorem: the signed volumes of the
+/// tetrahedra from the origin to each triangle); not meaningful for an open mesh.
+pub(crate) fn enclosed_volume(mesh: &kinematics::MeshData) -> f64 {
+    let v = &mesh.vertices;
+    let signed: f64 = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let (a, b, c) = (v[t[0] as usize], v[t[1] as usize], v[t[2] as usize]);
+            a.coords.dot(&b.coords.cross(&c.coords)) / 6.0
+        })
+        .sum();
+    signed.abs()
 }
 
 /// A URDF primitive shape as parry shape plus its pose in the shape's frame.
@@ -1057,5 +1089,77 @@ impl PhysicsWorld {
             m += b.mass();
         }
         Point3::from(acc / m)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use kinematics::{PackageDirs, load_meshes, load_urdf};
+    use std::path::Path;
+
+    /// Every collision mesh of the shipped robots: the shape used for it (the collider and the
+    /// distance queries' shape: its hull, or a decomposition where the hull is too coarse)
+    /// holds every vertex of the mesh, and its volume (a compound's: the sum of its parts,
+    /// which may overlap) exceeds the mesh's by at most the excess docs/robots.md states. The
+    /// mesh volume is the divergence theorem's; the hull's, parry's. Prints the table:
+    /// `cargo test -p tpm-sim --lib collision_shapes -- --nocapture`.
+    #[test]
+    fn collision_shapes_hold_their_meshes_and_decompose_the_coarse_hulls() {
+        use parry3d_f64::query::PointQuery;
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots");
+        let robots = [
+            root.join("panda_description/urdf/panda.urdf"),
+            root.join("ur_description/urdf/ur5_robot.urdf"),
+        ];
+        let (mut worst, mut count, mut decomposed) = (0.0_f64, 0, Vec::new());
+        for urdf in &robots {
+            let mut robot = load_urdf(urdf).unwrap();
+            load_meshes(&mut robot, urdf, &PackageDirs::new(vec![root.clone()])).unwrap();
+            for link in &robot.links {
+                for g in &link.collisions {
+                    let Some(mesh) = &g.mesh else { continue };
+                    let points: Vec<Vector> = mesh
+                        .vertices
+                        .iter()
+                        .map(|v| Vector::new(v.x, v.y, v.z))
+                        .collect();
+                    let hull = SharedShape::convex_hull(&points).unwrap();
+                    let (shape, _) = collision_shape(g).unwrap();
+                    let volume = enclosed_volume(mesh);
+                    let hull_excess = hull.mass_properties(1.0).mass() / volume - 1.0;
+                    let excess = shape.mass_properties(1.0).mass() / volume - 1.0;
+                    let parts = shape.as_compound().map_or(1, |c| c.shapes().len());
+                    println!(
+                        "{:>16} mesh {:>7.1} cm3, hull {:>+6.1}%, used {:>2} part(s) {:>+6.1}%",
+                        link.name,
+                        volume * 1e6,
+                        100.0 * hull_excess,
+                        parts,
+                        100.0 * excess
+                    );
+                    let outside = points
+                        .iter()
+                        .map(|p| shape.distance_to_point(&Pose::IDENTITY, *p, true))
+                        .fold(0.0_f64, f64::max);
+                    assert!(
+                        outside < 1e-9,
+                        "{}: a vertex {outside} m outside",
+                        link.name
+                    );
+                    // The hull may drop a vertex within rounding of a face: 1e-4 of the volume.
+                    assert!(excess > -1e-4, "{}: shape smaller than its mesh", link.name);
+                    if parts > 1 {
+                        decomposed.push(link.name.clone());
+                        assert!(hull_excess > COARSE_HULL - 1.0, "{}", link.name);
+                    }
+                    worst = worst.max(excess);
+                    count += 1;
+                }
+            }
+        }
+        assert_eq!(count, 16, "collision meshes");
+        assert_eq!(decomposed, ["upper_arm_link", "forearm_link"]);
+        assert!(worst < 0.25, "largest excess {:.1}%", 100.0 * worst);
     }
 }
