@@ -93,14 +93,19 @@ fn exact_spanned<'de, D: serde::Deserializer<'de>>(
     Ok(Some(Spanned::new(v.span(), array)))
 }
 
-/// serde reads an internally tagged table (`[trajectory]`, tagged by `type`) as a whole, so its
-/// errors point at the table. This finds the key at fault without knowing the schema: the first
-/// key (in file order, the tag excepted) whose removal changes the error. `span` is returned
-/// unchanged when it is not the table's, or no key is found.
+/// serde reads an internally tagged table (`[trajectory]`, each `[[tasks]]`, tagged by `type`)
+/// as a whole, so its errors point at the table. This finds the key at fault without knowing
+/// the schema: the first key (in file order, the tag excepted) whose removal changes the error,
+/// and inside it, if it is a table (`orientation = { ... }`), the key at fault there. A key
+/// whose removal only makes it missing is not at fault for a missing key (the table is, or
+/// the inline table lacking it). An error `message` in an array of tables (which serde places
+/// at the array's start) is the first entry's that gives it alone. `span` is returned
+/// unchanged when it is not the start of `table`, or no key is found.
 fn refine_in_tagged_table<T: serde::de::DeserializeOwned>(
     text: &str,
     table: &str,
     span: Range<usize>,
+    message: &str,
 ) -> Range<usize> {
     use toml::de::{DeTable, DeValue};
     let Ok(doc) = DeTable::parse(text) else {
@@ -113,39 +118,80 @@ fn refine_in_tagged_table<T: serde::de::DeserializeOwned>(
     else {
         return span;
     };
-    let DeValue::Table(entries) = value.get_ref() else {
+    let Ok(mut parsed) = text.parse::<toml::Table>() else {
         return span;
     };
-    if value.span().start != span.start {
-        return span;
-    }
-    let Some(toml::Value::Table(parsed)) = text
-        .parse::<toml::Table>()
-        .ok()
-        .and_then(|mut t| t.remove(table))
-    else {
-        return span;
+    let (entries, parsed) = match (value.get_ref(), parsed.remove(table)) {
+        (DeValue::Table(entries), Some(toml::Value::Table(p)))
+            if value.span().start == span.start =>
+        {
+            (entries, p)
+        }
+        (DeValue::Array(items), Some(toml::Value::Array(mut list)))
+            if items.first().is_some_and(|i| i.span().start == span.start) =>
+        {
+            let alone = |v: &toml::Value| v.as_table().and_then(|t| error_of::<T>(t.clone()));
+            let Some(i) = list
+                .iter()
+                .position(|v| alone(v).as_deref() == Some(message))
+            else {
+                return span;
+            };
+            match (items[i].get_ref(), list.swap_remove(i)) {
+                (DeValue::Table(entries), toml::Value::Table(p)) => (entries, p),
+                _ => return span,
+            }
+        }
+        _ => return span,
     };
-    let error = |t: toml::Table| {
-        toml::Value::Table(t)
-            .try_into::<T>()
-            .err()
-            .map(|e| e.message().to_string())
-    };
+    key_at_fault(entries, &parsed, &error_of::<T>, true).unwrap_or(span)
+}
+
+/// The error of reading `t` as a `T`.
+fn error_of<T: serde::de::DeserializeOwned>(t: toml::Table) -> Option<String> {
+    toml::Value::Table(t)
+        .try_into::<T>()
+        .err()
+        .map(|e| e.message().trim_end().to_string())
+}
+
+/// The span of the key of `entries` (the file's table, `parsed` its value) at fault for
+/// `error`, descending into inline tables; `None` when no key is.
+fn key_at_fault(
+    entries: &toml::de::DeTable,
+    parsed: &toml::Table,
+    error: &dyn Fn(toml::Table) -> Option<String>,
+    tagged: bool,
+) -> Option<Range<usize>> {
     let original = error(parsed.clone());
-    let mut keys: Vec<(&str, Range<usize>)> = entries
+    let missing = original
+        .as_deref()
+        .is_some_and(|m| m.starts_with("missing field"));
+    let mut keys: Vec<_> = entries
         .iter()
-        .map(|(k, _)| (k.get_ref().as_ref(), k.span()))
-        .filter(|(k, _)| *k != "type")
+        .filter(|(k, _)| !(tagged && k.get_ref().as_ref() == "type"))
         .collect();
-    keys.sort_by_key(|(_, s)| s.start);
-    keys.into_iter()
-        .find(|(k, _)| {
-            let mut without = parsed.clone();
-            without.remove(*k);
-            error(without) != original
-        })
-        .map_or(span, |(_, s)| s)
+    keys.sort_by_key(|(k, _)| k.span().start);
+    let (key, value) = keys.into_iter().find(|(k, _)| {
+        let name = k.get_ref().as_ref();
+        let mut without = parsed.clone();
+        without.remove(name);
+        let changed = error(without);
+        changed != original
+            && !(missing && changed.as_deref() == Some(&*format!("missing field `{name}`")))
+    })?;
+    let name = key.get_ref().as_ref();
+    if let (toml::de::DeValue::Table(inner), Some(toml::Value::Table(sub))) =
+        (value.get_ref(), parsed.get(name))
+    {
+        let within = |t: toml::Table| {
+            let mut whole = parsed.clone();
+            whole.insert(name.to_string(), toml::Value::Table(t));
+            error(whole)
+        };
+        return key_at_fault(inner, sub, &within, false).or(Some(key.span()));
+    }
+    Some(key.span())
 }
 
 /// Span of the key at `key` in TOML `text` (see [`Scene::key_span`]).
@@ -183,6 +229,34 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
+/// The start configuration of a scene without `q0`: every joint bent away from 0 (a straight
+/// arm is singular), alternating in sign: joint i (from 0) at mid-range + (-1)^i min(0.5,
+/// range / 4) rad, inside its limits; a continuous or unlimited joint at (-1)^i 0.5 rad. The
+/// LWR4's is [0.5, -0.5, 0.5, -0.5, 0.5, -0.5, 0.5]. `tools/urdf_collection.py` starts every
+/// robot of its collection so.
+pub fn default_q0(chain: &kinematics::Chain) -> Vec<f64> {
+    chain
+        .joints()
+        .iter()
+        .enumerate()
+        .map(|(i, joint)| {
+            let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+            match joint.limit {
+                Some(l)
+                    if joint.kind != kinematics::JointKind::Continuous
+                        && l.lower.is_finite()
+                        && l.upper.is_finite() =>
+                {
+                    let range = l.upper - l.lower;
+                    (0.5 * (l.lower + l.upper) + sign * (0.25 * range).min(0.5))
+                        .clamp(l.lower, l.upper)
+                }
+                _ => 0.5 * sign,
+            }
+        })
+        .collect()
+}
+
 /// What carries out the commanded joint rates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PhysicsMode {
@@ -198,9 +272,10 @@ priority::vocabulary!(PhysicsMode, "physics", [
 ]);
 priority::vocabulary_serde!(PhysicsMode);
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 enum TimeLawFile {
+    #[default]
     Quintic,
     Constant,
 }
@@ -217,6 +292,7 @@ enum TrajectoryFile {
         /// From the centre towards the initial end-effector position (projected on the plane).
         #[serde(deserialize_with = "exact")]
         start_direction: [f64; 3],
+        #[serde(default)]
         time_law: TimeLawFile,
         /// Quintic: time of the one lap; constant: the lap period.
         period: f64,
@@ -234,6 +310,7 @@ enum TrajectoryFile {
         v: [f64; 3],
         #[serde(default)]
         laps: Option<f64>,
+        #[serde(default)]
         time_law: TimeLawFile,
         period: f64,
     },
@@ -295,19 +372,27 @@ struct OrientationFile {
     durations: Vec<f64>,
 }
 
+/// Each key absent: [`Repulsion::default`]'s.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RepulsionFile {
-    v_max: f64,
-    rho: f64,
-    alpha: f64,
+    #[serde(default)]
+    v_max: Option<f64>,
+    #[serde(default)]
+    rho: Option<f64>,
+    #[serde(default)]
+    alpha: Option<f64>,
 }
 
+/// `lambda_max` absent: the default's; `sigma_threshold` absent: sqrt(2) lambda_max
+/// ([`Damping::with_lambda_max`]).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct DampingFile {
-    lambda_max: f64,
-    sigma_threshold: f64,
+    #[serde(default)]
+    lambda_max: Option<f64>,
+    #[serde(default)]
+    sigma_threshold: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -315,7 +400,7 @@ struct DampingFile {
 struct ControlPointFile {
     name: String,
     link: String,
-    #[serde(deserialize_with = "exact")]
+    #[serde(default, deserialize_with = "exact")]
     offset: [f64; 3],
     #[serde(default, deserialize_with = "exact_opt")]
     to: Option<[f64; 3]>,
@@ -538,7 +623,8 @@ impl LimitsFile {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SceneFile {
-    name: String,
+    #[serde(default)]
+    name: Option<String>,
     /// The URDF, relative to the scene file.
     robot: Spanned<String>,
     #[serde(default)]
@@ -548,14 +634,19 @@ struct SceneFile {
     /// Folders for `package://NAME/...` meshes, relative to the scene file.
     #[serde(default)]
     package_dirs: Option<Spanned<Vec<String>>>,
-    q0: Spanned<Vec<f64>>,
-    duration: Spanned<f64>,
-    dt: Spanned<f64>,
+    #[serde(default)]
+    q0: Option<Spanned<Vec<f64>>>,
+    #[serde(default)]
+    duration: Option<Spanned<f64>>,
+    #[serde(default)]
+    dt: Option<Spanned<f64>>,
     #[serde(default)]
     control_divider: Option<Spanned<u32>>,
-    physics: PhysicsMode,
+    #[serde(default)]
+    physics: Option<PhysicsMode>,
     /// Where the MCAP log goes, relative to the working directory.
-    output: String,
+    #[serde(default)]
+    output: Option<String>,
     trajectory: Spanned<TrajectoryFile>,
     #[serde(default)]
     controller: Option<Spanned<ControllerFile>>,
@@ -595,6 +686,25 @@ pub enum TrajectorySpec {
 }
 
 impl TrajectorySpec {
+    /// When the path comes to rest (s): a scene's default `duration`. A constant-speed circle,
+    /// which has no end, runs one lap.
+    pub fn duration(&self) -> f64 {
+        let law_end = |law: &TimeLaw| match *law {
+            TimeLaw::Quintic { duration } => duration,
+            TimeLaw::Constant { period } => period,
+        };
+        match self {
+            TrajectorySpec::Circle { law, .. } => law_end(law),
+            TrajectorySpec::Linear { duration, .. } => *duration,
+            TrajectorySpec::Absolute(Trajectory::Ellipse { law, laps, .. })
+                if laps.is_infinite() =>
+            {
+                law_end(law)
+            }
+            TrajectorySpec::Absolute(path) => path.end(),
+        }
+    }
+
     /// The trajectory that starts at the end-effector position `start`.
     pub fn resolve(&self, start: Point3<f64>) -> Option<Trajectory> {
         match *self {
@@ -635,7 +745,7 @@ pub struct Scene {
     pub path: PathBuf,
     /// Its text (logged).
     pub text: String,
-    /// Scene name.
+    /// Scene name; not given: the file's stem.
     pub name: String,
     /// The URDF, resolved against the scene file's folder.
     pub robot_path: PathBuf,
@@ -652,17 +762,18 @@ pub struct Scene {
     /// `control_points = "default"` (or none given): one whole-link point per moving link
     /// with collision geometry, made once the robot is loaded.
     pub whole_arm_points: bool,
-    /// Initial joint positions (rad).
+    /// Initial joint positions (rad); empty when the file gives none, until
+    /// [`crate::Prepared::new`] sets [`default_q0`] for the robot.
     pub q0: Vec<f64>,
-    /// Simulated time (s).
+    /// Simulated time (s); not given: the path's ([`TrajectorySpec::duration`]).
     pub duration: f64,
-    /// Physics step (s).
+    /// Physics step (s); not given: [`DEFAULT_DT`].
     pub dt: f64,
     /// The controller runs every `control_divider` physics steps.
     pub control_divider: u32,
-    /// What carries out the command.
+    /// What carries out the command; not given: Rapier.
     pub physics: PhysicsMode,
-    /// Where the MCAP log goes.
+    /// Where the MCAP log goes; not given: `logs/NAME.mcap`.
     pub output: PathBuf,
     /// The desired path, before the start point is known.
     pub trajectory: TrajectorySpec,
@@ -756,9 +867,11 @@ impl Scene {
             }
         };
         let file: SceneFile = toml::from_str(text).map_err(|e| {
+            let message = e.message().trim_end();
             let span = e
                 .span()
-                .map(|s| refine_in_tagged_table::<TrajectoryFile>(text, "trajectory", s));
+                .map(|s| refine_in_tagged_table::<TrajectoryFile>(text, "trajectory", s, message))
+                .map(|s| refine_in_tagged_table::<TaskFile>(text, "tasks", s, message));
             let (line, column) = span.map_or((0, 0), |s| line_column(text, s.start));
             SceneError::Invalid {
                 path: path.to_path_buf(),
@@ -768,18 +881,31 @@ impl Scene {
             }
         })?;
 
-        let (duration, dt, control_divider) = timing(&file, &invalid)?;
-        if let Some(i) = file.q0.get_ref().iter().position(|v| !v.is_finite()) {
-            return Err(invalid(
-                file.q0.span(),
-                format!("q0[{i}] is not a finite number"),
-            ));
-        }
         let trajectory_span = file.trajectory.span();
         let trajectory = trajectory(text, file.trajectory, &invalid)?;
+        let path_time = (trajectory.duration(), trajectory_span.clone());
+        let (duration, dt, control_divider) = timing(
+            file.duration.as_ref(),
+            file.dt.as_ref(),
+            file.control_divider.as_ref(),
+            path_time,
+            &invalid,
+        )?;
+        let (q0, q0_span) = file
+            .q0
+            .map_or((Vec::new(), 0..0), |q| (q.get_ref().clone(), q.span()));
+        if let Some(i) = q0.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(q0_span, format!("q0[{i}] is not a finite number")));
+        }
+        if q0.is_empty() && !q0_span.is_empty() {
+            return Err(invalid(
+                q0_span,
+                "q0 is empty: give one value per joint, or leave q0 out for the default".into(),
+            ));
+        }
         let controller_span = file.controller.as_ref().map_or(0..0, |c| c.span());
         let mut c = file.controller.map(Spanned::into_inner).unwrap_or_default();
-        let tasks = file.tasks.map(task_specs).transpose();
+        let tasks = file.tasks.map(|t| task_specs(text, t)).transpose();
         let tasks = tasks.map_err(|(span, m)| invalid(span, m))?;
         let (control_points, whole_arm, control_points_span) =
             control_points(c.control_points.take(), &controller_span)
@@ -810,10 +936,11 @@ impl Scene {
             .package_dirs
             .map(|p| p.into_inner().iter().map(|d| scene_dir.join(d)).collect())
             .unwrap_or_default();
+        let (name, output) = name_and_output(path, file.name, file.output);
         Ok(Scene {
             path: path.to_path_buf(),
             text: text.to_string(),
-            name: file.name,
+            name,
             robot_path,
             base_link: file.base_link,
             tip_link: file.tip_link,
@@ -821,18 +948,18 @@ impl Scene {
             ee_link: links.ee_link,
             elevation_axis: links.elevation_axis,
             whole_arm_points: whole_arm,
-            q0: file.q0.get_ref().clone(),
+            q0,
             duration,
             dt,
             control_divider,
-            physics: file.physics,
-            output: PathBuf::from(file.output),
+            physics: file.physics.unwrap_or(PhysicsMode::Rapier),
+            output,
             trajectory,
             controller,
             obstacles,
             spans: SceneSpans {
                 robot: file.robot.span(),
-                q0: file.q0.span(),
+                q0: q0_span,
                 control_points: control_points_span,
                 controller: controller_span,
                 ee_link: links.ee_link_span,
@@ -844,6 +971,19 @@ impl Scene {
             },
         })
     }
+}
+
+/// `name` (default: the file's stem) and `output` (default: `logs/NAME.mcap`).
+fn name_and_output(path: &Path, name: Option<String>, output: Option<String>) -> (String, PathBuf) {
+    let name = name.unwrap_or_else(|| {
+        path.file_stem()
+            .map_or("scene".into(), |s| s.to_string_lossy().into_owned())
+    });
+    let output = output.map_or_else(
+        || Path::new("logs").join(format!("{name}.mcap")),
+        PathBuf::from,
+    );
+    (name, output)
 }
 
 /// The `[[obstacles]]`, at most [`MAX_OBSTACLES`], each valid, with unique names; and their
@@ -903,23 +1043,42 @@ fn positive_at(
     }
 }
 
+/// The physics step when a scene gives none (s).
+pub const DEFAULT_DT: f64 = 0.001;
+
 /// `duration`, `dt` and `control_divider`, checked together: ticks against [`MAX_STEPS`], a
-/// control period no longer than the run.
-fn timing(file: &SceneFile, invalid: &Invalid) -> Result<(f64, f64, u32), SceneError> {
-    let positive =
-        |v: &Spanned<f64>, what: &str| positive_at(*v.get_ref(), &v.span(), what, invalid);
-    let duration = positive(&file.duration, "duration")?;
-    let dt = positive(&file.dt, "dt")?;
+/// control period no longer than the run. Absent: the path's duration (`path_time`, with the
+/// place of `[trajectory]`), [`DEFAULT_DT`] and 1.
+fn timing(
+    duration: Option<&Spanned<f64>>,
+    dt: Option<&Spanned<f64>>,
+    divider: Option<&Spanned<u32>>,
+    path_time: (f64, Range<usize>),
+    invalid: &Invalid,
+) -> Result<(f64, f64, u32), SceneError> {
+    let (duration, duration_span) = match duration {
+        Some(d) => (
+            positive_at(*d.get_ref(), &d.span(), "duration", invalid)?,
+            d.span(),
+        ),
+        None => path_time,
+    };
+    let (dt, dt_span) = match dt {
+        Some(d) => (
+            positive_at(*d.get_ref(), &d.span(), "dt", invalid)?,
+            d.span(),
+        ),
+        None => (DEFAULT_DT, duration_span.clone()),
+    };
     if dt > duration {
         return Err(invalid(
-            file.dt.span(),
+            dt_span,
             format!("dt = {dt} s is longer than the duration {duration} s"),
         ));
     }
-    check_steps(duration, dt).map_err(|m| invalid(file.duration.span(), m))?;
-    let divider = match &file.control_divider {
-        None => return Ok((duration, dt, 1)),
-        Some(d) => d,
+    check_steps(duration, dt).map_err(|m| invalid(duration_span, m))?;
+    let Some(divider) = divider else {
+        return Ok((duration, dt, 1));
     };
     let period = dt * f64::from(*divider.get_ref());
     if *divider.get_ref() == 0 {
@@ -1000,9 +1159,11 @@ fn trajectory(
             duration: positive_at(duration, &at("duration"), "trajectory duration", invalid)?,
             to: Point3::from(finite3(&to, "to")?),
         },
-        other => {
-            TrajectorySpec::Absolute(absolute_path(other).map_err(|m| invalid(table.clone(), m))?)
-        }
+        other => TrajectorySpec::Absolute(absolute_path(other).map_err(|(key, m)| {
+            let mut path = vec!["trajectory"];
+            path.extend(key.iter().map(String::as_str));
+            invalid(key_span(text, &path).unwrap_or(table.clone()), m)
+        })?),
     })
 }
 
@@ -1015,10 +1176,11 @@ fn controller_config(
 ) -> ControllerConfig {
     let defaults = ControllerConfig::default();
     let repulsion = |r: &Option<RepulsionFile>| {
-        r.as_ref().map_or(defaults.repulsion_ee, |r| Repulsion {
-            v_max: r.v_max,
-            rho: r.rho,
-            alpha: r.alpha,
+        let d = Repulsion::default();
+        r.as_ref().map_or(d, |r| Repulsion {
+            v_max: r.v_max.unwrap_or(d.v_max),
+            rho: r.rho.unwrap_or(d.rho),
+            alpha: r.alpha.unwrap_or(d.alpha),
         })
     };
     ControllerConfig {
@@ -1034,14 +1196,15 @@ fn controller_config(
         hysteresis: c.hysteresis.unwrap_or(defaults.hysteresis),
         policy: c.policy.unwrap_or(defaults.policy),
         solver: c.solver.unwrap_or(defaults.solver),
-        damping: c
-            .damping
-            .as_ref()
-            .map(|d| Damping {
-                lambda_max: d.lambda_max,
-                sigma_threshold: d.sigma_threshold,
-            })
-            .unwrap_or(defaults.damping),
+        damping: c.damping.as_ref().map_or(defaults.damping, |d| {
+            let lambda_max = d.lambda_max.unwrap_or(defaults.damping.lambda_max);
+            Damping {
+                lambda_max,
+                sigma_threshold: d
+                    .sigma_threshold
+                    .unwrap_or(Damping::with_lambda_max(lambda_max).sigma_threshold),
+            }
+        }),
         dt,
         limit_gain: c.limit_gain.unwrap_or(defaults.limit_gain),
         limit_margin: c.limit_margin.unwrap_or(defaults.limit_margin),
@@ -1145,13 +1308,18 @@ fn controller_links(
     })
 }
 
-/// An ellipse or a waypoint path of the file, checked.
-fn absolute_path(file: TrajectoryFile) -> Result<Trajectory, String> {
+/// An ellipse or a waypoint path of the file, checked; an error names the key at fault (a
+/// key of `[trajectory]`, or a key and an index into it).
+fn absolute_path(file: TrajectoryFile) -> Result<Trajectory, (Vec<String>, String)> {
+    let at = |key: &str, m: String| (vec![key.to_string()], m);
     let finite = |v: &[f64], what: &str| {
         if v.iter().all(|x| x.is_finite()) {
             Ok(())
         } else {
-            Err(format!("trajectory {what} must be finite numbers"))
+            Err(at(
+                what,
+                format!("trajectory {what} must be finite numbers"),
+            ))
         }
     };
     match file {
@@ -1167,16 +1335,25 @@ fn absolute_path(file: TrajectoryFile) -> Result<Trajectory, String> {
                 finite(x, what)?;
             }
             if Vector3::from(u).cross(&Vector3::from(v)).norm() < 1e-9 {
-                return Err("ellipse u and v must be non-zero and not parallel".into());
+                let key = if Vector3::from(u).norm() < 1e-9 {
+                    "u"
+                } else {
+                    "v"
+                };
+                return Err(at(
+                    key,
+                    "ellipse u and v must be non-zero and not parallel".into(),
+                ));
             }
             if !(period.is_finite() && period > 0.0) {
-                return Err(format!(
-                    "period must be a positive number of seconds, got {period}"
+                return Err(at(
+                    "period",
+                    format!("period must be a positive number of seconds, got {period}"),
                 ));
             }
             let laps = laps.unwrap_or(1.0);
             if laps.is_nan() || laps <= 0.0 {
-                return Err(format!("laps must be positive, got {laps}"));
+                return Err(at("laps", format!("laps must be positive, got {laps}")));
             }
             Ok(Trajectory::Ellipse {
                 centre: Point3::from(centre),
@@ -1190,15 +1367,26 @@ fn absolute_path(file: TrajectoryFile) -> Result<Trajectory, String> {
             })
         }
         TrajectoryFile::Waypoints { points, durations } => {
-            for p in &points {
-                finite(p, "points")?;
+            if let Some(i) = points.iter().position(|p| p.iter().any(|x| !x.is_finite())) {
+                return Err((
+                    vec!["points".into(), i.to_string()],
+                    format!("trajectory points[{i}] must be finite numbers"),
+                ));
             }
             let n = points.len();
+            let key = match durations.iter().position(|d| !(d.is_finite() && *d > 0.0)) {
+                _ if n < 2 => vec!["points".into()],
+                Some(i) if durations.len() + 1 == n => vec!["durations".into(), i.to_string()],
+                _ => vec!["durations".into()],
+            };
             Trajectory::waypoints(points.into_iter().map(Point3::from).collect(), &durations)
                 .ok_or_else(|| {
-                    format!(
-                        "waypoints: {n} points need {} positive segment durations, got {durations:?}",
-                        n.saturating_sub(1)
+                    (
+                        key,
+                        format!(
+                            "waypoints: {n} points need {} positive segment durations, got {durations:?}",
+                            n.saturating_sub(1)
+                        ),
                     )
                 })
         }
@@ -1206,6 +1394,8 @@ fn absolute_path(file: TrajectoryFile) -> Result<Trajectory, String> {
     }
 }
 
+/// The orientation path of a pose or orientation task (the start's when absent); an error is
+/// about its `durations`.
 fn orientation_target(file: Option<OrientationFile>) -> Result<OrientationTarget, String> {
     match file {
         None => Ok(OrientationTarget::HoldStart),
@@ -1222,120 +1412,158 @@ fn orientation_target(file: Option<OrientationFile>) -> Result<OrientationTarget
 
 /// The `[[tasks]]` entries as the controller's [`TaskSpec`]s, with their defaults: names by
 /// type, gains 4 1/s (position, pose, orientation), 2 (elevation), 1 (posture, centering).
-fn task_specs(list: Vec<Spanned<TaskFile>>) -> Result<Vec<TaskSpec>, (Range<usize>, String)> {
-    let gain = |kp: Option<f64>, default: f64, span: &Range<usize>| match kp.unwrap_or(default) {
-        k if k.is_finite() && k >= 0.0 => Ok(k),
-        k => Err((
-            span.clone(),
-            format!("task gain must be a number >= 0, got {k}"),
-        )),
-    };
+/// An error points at the key at fault in `text` (the entry when the key is not written).
+fn task_specs(
+    text: &str,
+    list: Vec<Spanned<TaskFile>>,
+) -> Result<Vec<TaskSpec>, (Range<usize>, String)> {
     let mut specs: Vec<TaskSpec> = Vec::with_capacity(list.len());
     let mut names: Vec<String> = Vec::with_capacity(list.len());
-    for entry in list {
+    for (i, entry) in list.into_iter().enumerate() {
         let span = entry.span();
-        let at = |m: String| (span.clone(), m);
-        let (name, spec) = match entry.into_inner() {
-            TaskFile::Position {
-                name,
-                link,
-                offset,
-                kp,
-            } => {
-                let name = name.unwrap_or_else(|| "end_effector".into());
-                let kp = gain(kp, 4.0, &span)?;
-                (
-                    name.clone(),
-                    TaskSpec::Position {
-                        name,
-                        link,
-                        offset,
-                        kp,
-                    },
-                )
-            }
-            TaskFile::Pose {
-                name,
-                link,
-                offset,
-                kp,
-                kp_orientation,
-                orientation,
-            } => {
-                let name = name.unwrap_or_else(|| "pose".into());
-                let (kp, kp_orientation) =
-                    (gain(kp, 4.0, &span)?, gain(kp_orientation, 4.0, &span)?);
-                let orientation = orientation_target(orientation).map_err(at)?;
-                (
-                    name.clone(),
-                    TaskSpec::Pose {
-                        name,
-                        link,
-                        offset,
-                        kp,
-                        kp_orientation,
-                        orientation,
-                    },
-                )
-            }
-            TaskFile::Orientation {
-                name,
-                link,
-                kp,
-                orientation,
-            } => {
-                let name = name.unwrap_or_else(|| "orientation".into());
-                let kp = gain(kp, 4.0, &span)?;
-                let orientation = orientation_target(orientation).map_err(at)?;
-                (
-                    name.clone(),
-                    TaskSpec::Orientation {
-                        name,
-                        link,
-                        kp,
-                        orientation,
-                    },
-                )
-            }
-            TaskFile::Elevation { name, from, to, kp } => {
-                let name = name.unwrap_or_else(|| "elevation".into());
-                let kp = gain(kp, 2.0, &span)?;
-                (name.clone(), TaskSpec::Elevation { name, from, to, kp })
-            }
-            TaskFile::Posture {
-                name,
-                joints,
-                q,
-                kp,
-            } => {
-                let name = name.unwrap_or_else(|| "posture".into());
-                if q.iter().flatten().any(|v| !v.is_finite()) {
-                    return Err(at(format!("task `{name}`: q must be finite numbers")));
-                }
-                let kp = gain(kp, 1.0, &span)?;
-                (
-                    name.clone(),
-                    TaskSpec::Posture {
-                        name,
-                        joints,
-                        q,
-                        kp,
-                    },
-                )
-            }
-            TaskFile::JointCentering { name, kp } => {
-                let name = name.unwrap_or_else(|| "joint_centering".into());
-                let kp = gain(kp, 1.0, &span)?;
-                (name.clone(), TaskSpec::JointCentering { name, kp })
-            }
+        let index = i.to_string();
+        let at = |key: &[&str], m: String| {
+            let mut path = vec!["tasks", index.as_str()];
+            path.extend_from_slice(key);
+            (key_span(text, &path).unwrap_or(span.clone()), m)
         };
+        let (given_name, spec) = task_spec(entry.into_inner(), &at, |key| {
+            key_span(text, &["tasks", &index, "orientation", key]).is_some()
+        })?;
+        let name = spec.name().to_string();
         if names.contains(&name) {
-            return Err(at(format!("two tasks are named `{name}`")));
+            let how = if given_name.is_some() {
+                ""
+            } else {
+                " (the default name of its type)"
+            };
+            return Err(at(&["name"], format!("two tasks are named `{name}`{how}")));
         }
         names.push(name);
         specs.push(spec);
     }
     Ok(specs)
+}
+
+/// An error at a key path inside one `[[tasks]]` entry.
+type TaskKeyError<'a> = dyn Fn(&[&str], String) -> (Range<usize>, String) + 'a;
+
+/// One `[[tasks]]` entry: its name as written and its spec, errors through `at`;
+/// `orientation_has(key)`: the entry's orientation table writes `key`.
+fn task_spec(
+    file: TaskFile,
+    at: &TaskKeyError,
+    orientation_has: impl Fn(&str) -> bool,
+) -> Result<(Option<String>, TaskSpec), (Range<usize>, String)> {
+    let gain = |kp: Option<f64>, default: f64, key: &str| match kp.unwrap_or(default) {
+        k if k.is_finite() && k >= 0.0 => Ok(k),
+        k => Err(at(
+            &[key],
+            format!("task gain {key} must be a number >= 0, got {k}"),
+        )),
+    };
+    let offset_of = |o: Option<[f64; 3]>| match o {
+        Some(v) if v.iter().any(|x| !x.is_finite()) => Err(at(
+            &["offset"],
+            "task offset must be three finite numbers (m)".into(),
+        )),
+        o => Ok(o),
+    };
+    let orientation_of = |o: Option<OrientationFile>| {
+        orientation_target(o).map_err(|m| {
+            if orientation_has("durations") {
+                at(&["orientation", "durations"], m)
+            } else {
+                at(&["orientation"], m)
+            }
+        })
+    };
+    Ok(match file {
+        TaskFile::Position {
+            name,
+            link,
+            offset,
+            kp,
+        } => (
+            name.clone(),
+            TaskSpec::Position {
+                name: name.unwrap_or_else(|| "end_effector".into()),
+                link,
+                offset: offset_of(offset)?,
+                kp: gain(kp, 4.0, "kp")?,
+            },
+        ),
+        TaskFile::Pose {
+            name,
+            link,
+            offset,
+            kp,
+            kp_orientation,
+            orientation,
+        } => (
+            name.clone(),
+            TaskSpec::Pose {
+                name: name.unwrap_or_else(|| "pose".into()),
+                link,
+                offset: offset_of(offset)?,
+                kp: gain(kp, 4.0, "kp")?,
+                kp_orientation: gain(kp_orientation, 4.0, "kp_orientation")?,
+                orientation: orientation_of(orientation)?,
+            },
+        ),
+        TaskFile::Orientation {
+            name,
+            link,
+            kp,
+            orientation,
+        } => (
+            name.clone(),
+            TaskSpec::Orientation {
+                name: name.unwrap_or_else(|| "orientation".into()),
+                link,
+                kp: gain(kp, 4.0, "kp")?,
+                orientation: orientation_of(orientation)?,
+            },
+        ),
+        TaskFile::Elevation { name, from, to, kp } => (
+            name.clone(),
+            TaskSpec::Elevation {
+                name: name.unwrap_or_else(|| "elevation".into()),
+                from,
+                to,
+                kp: gain(kp, 2.0, "kp")?,
+            },
+        ),
+        TaskFile::Posture {
+            name,
+            joints,
+            q,
+            kp,
+        } => {
+            if let Some(j) = q.iter().flatten().position(|v| !v.is_finite()) {
+                return Err(at(
+                    &["q", &j.to_string()],
+                    format!("task q[{j}] must be a finite number"),
+                ));
+            }
+            (
+                name.clone(),
+                TaskSpec::Posture {
+                    name: name.unwrap_or_else(|| "posture".into()),
+                    joints,
+                    q,
+                    kp: gain(kp, 1.0, "kp")?,
+                },
+            )
+        }
+        TaskFile::JointCentering { name, kp } => (
+            name.clone(),
+            TaskSpec::JointCentering {
+                name: name.unwrap_or_else(|| "joint_centering".into()),
+                kp: gain(kp, 1.0, "kp")?,
+            },
+        ),
+    })
 }
 
 #[cfg(test)]
