@@ -1106,7 +1106,6 @@ mod tests {
     /// `cargo test -p tpm-sim --lib collision_shapes -- --nocapture`.
     #[test]
     fn collision_shapes_hold_their_meshes_and_decompose_the_coarse_hulls() {
-        use parry3d_f64::query::PointQuery;
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots");
         let robots = [
             root.join("panda_description/urdf/panda.urdf"),
