@@ -191,6 +191,9 @@ struct CollisionModel {
     /// Shape pose in the body frame (the URDF origin and the parry shape's own local pose).
     origin: Pose,
     shape: SharedShape,
+    /// The shape of the distance queries: the collider's, or its hull where the collider is a
+    /// decomposition ([`collision_shape`]).
+    query: SharedShape,
 }
 
 impl std::fmt::Debug for CollisionModel {
@@ -312,13 +315,15 @@ impl ArmModel {
                 .link(name)
                 .expect("links were taken from the URDF joints");
             for g in &link.collisions {
-                let (shape, local) = collision_shape(g).map_err(|reason| SimError::ArmModel {
-                    reason: format!("link `{name}`: {reason}"),
-                })?;
+                let (shape, local, query) =
+                    collision_shape(g).map_err(|reason| SimError::ArmModel {
+                        reason: format!("link `{name}`: {reason}"),
+                    })?;
                 collisions.push(CollisionModel {
                     link: li,
                     origin: iso_to_pose(&(pose * g.origin)) * local,
                     shape,
+                    query,
                 });
             }
             if let Some(inertial) = &link.inertial {
@@ -402,11 +407,14 @@ fn na_mat(m: &Matrix3<f64>) -> Matrix {
 /// waist, such as the UR5's upper arm and forearm, whose hull fills the waist.
 pub const COARSE_HULL: f64 = 1.25;
 
-/// A URDF collision geometry as a parry shape plus its pose in the geometry's frame. A mesh
-/// becomes the convex hull of its vertices (loaded by `kinematics::load_meshes`), or, where
-/// that hull is too coarse ([`COARSE_HULL`]), a convex decomposition (parry's V-HACD at a
-/// voxel resolution of 32): a compound of hulls of the mesh's parts.
-pub(crate) fn collision_shape(g: &Geometry) -> Result<(SharedShape, Pose), String> {
+/// A URDF collision geometry as a parry shape plus its pose in the geometry's frame, and the
+/// shape of the distance queries. A mesh becomes the convex hull of its vertices (loaded by
+/// `kinematics::load_meshes`), or, where that hull is too coarse ([`COARSE_HULL`]), a convex
+/// decomposition for the collider (parry's V-HACD at a voxel resolution of 32: a compound of
+/// hulls of the mesh's parts) while the distance queries keep the hull: the point of a convex
+/// shape nearest an obstacle moves continuously with the arm, which the collision task's
+/// Jacobian needs, where a compound's jumps from part to part.
+pub(crate) fn collision_shape(g: &Geometry) -> Result<(SharedShape, Pose, SharedShape), String> {
     if let Shape::Mesh { filename, .. } = &g.shape {
         let mesh = g
             .mesh
@@ -432,11 +440,12 @@ pub(crate) fn collision_shape(g: &Geometry) -> Result<(SharedShape, Pose), Strin
             };
             let parts =
                 SharedShape::convex_decomposition_with_params(&points, &mesh.triangles, &params);
-            return Ok((parts, Pose::IDENTITY));
+            return Ok((parts, Pose::IDENTITY, hull));
         }
-        return Ok((hull, Pose::IDENTITY));
+        return Ok((hull.clone(), Pose::IDENTITY, hull));
     }
-    Ok(urdf_shape(&g.shape).expect("meshes handled above"))
+    let (shape, pose) = urdf_shape(&g.shape).expect("meshes handled above");
+    Ok((shape.clone(), pose, shape))
 }
 
 /// The volume a closed triangle mesh encloses (divergence theorem: the signed volumes of the
@@ -537,7 +546,7 @@ impl ArmGeometry {
                 .collisions
                 .iter()
                 .filter(|c| model.links[c.link].1 == k + 1)
-                .map(|c| (c.origin, c.shape.clone()))
+                .map(|c| (c.origin, c.query.clone()))
                 .collect();
             let shape = match &parts[..] {
                 [] => continue,
@@ -1124,7 +1133,13 @@ mod tests {
                         .map(|v| Vector::new(v.x, v.y, v.z))
                         .collect();
                     let hull = SharedShape::convex_hull(&points).unwrap();
-                    let (shape, _) = collision_shape(g).unwrap();
+                    let (shape, _, query) = collision_shape(g).unwrap();
+                    assert_eq!(
+                        query.mass_properties(1.0).mass(),
+                        hull.mass_properties(1.0).mass(),
+                        "{}: the distance queries use the hull",
+                        link.name
+                    );
                     let volume = enclosed_volume(mesh);
                     let hull_excess = hull.mass_properties(1.0).mass() / volume - 1.0;
                     let excess = shape.mass_properties(1.0).mass() / volume - 1.0;
