@@ -16,4 +16,4 @@ pub use physics::{
 };
 pub use run::{Prepared, RunOptions, START_OFFSET_NS, run, scene_chain, whole_arm_points};
 pub use scene::{ElevationAxis, LimitsFile, PhysicsMode, Scene, SceneError};
-pub use summary::Summary;
+pub use summary::{Stage, StageTime, StageTimes, Summary, SummaryBuilder};

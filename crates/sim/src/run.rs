@@ -5,7 +5,7 @@ use crate::error::SimError;
 use crate::obstacles::ObstacleSet;
 use crate::physics::{ArmGeometry, PhysicsConfig, PhysicsWorld, initial_intersections};
 use crate::scene::{ElevationAxis, PhysicsMode, Scene, SceneError, check_steps, num};
-use crate::summary::{Summary, SummaryBuilder};
+use crate::summary::{Stage, Summary, SummaryBuilder};
 use control::{Controller, ObstacleField, Policy, TaskSpec, TickFrame, TickSink, Trajectory};
 use kinematics::{Chain, Robot, point_world};
 use nalgebra::{Isometry3, Vector3};
@@ -666,12 +666,16 @@ pub fn run(
                     obstacle_poses: &obstacle_poses,
                     record,
                 };
+                let sink_started = Instant::now();
                 sink.tick(&frame).map_err(SimError::Sink)?;
+                summary.add_time(Stage::Recording, sink_started.elapsed().as_secs_f64());
                 if matches!(plant, Plant::Ideal { .. }) && inside_an_obstacle(record) {
                     geometric_contacts += 1;
                 }
             }
+            let physics_started = Instant::now();
             plant.step(&cmd, dt);
+            summary.add_time(Stage::Physics, physics_started.elapsed().as_secs_f64());
         }
         Ok(())
     })();

@@ -95,8 +95,55 @@ pub struct Summary {
     pub velocity_limited_ticks: u64,
     /// Ticks at which a joint was held back from its position limit.
     pub position_limited_ticks: u64,
-    /// Solver time per tick, median over the run, µs (the controller's whole step).
+    /// Solver time per tick, median over the run, µs (the controller's whole step; the same
+    /// as `stages.controller.median_us`).
     pub controller_time_median_us: f64,
+    /// Where the loop's wall time went, stage by stage. Wall-clock figures: they differ from
+    /// run to run, so they are printed and written to `--summary-json` but never logged.
+    pub stages: StageTimes,
+}
+
+/// One stage of the simulation tick over a run.
+#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
+pub struct StageTime {
+    /// Times the stage ran.
+    pub calls: u64,
+    /// Median wall time of one call, µs (a histogram bin's centre, within 1.2 %).
+    pub median_us: f64,
+    /// Wall time of all calls, s.
+    pub total_s: f64,
+    /// `total_s` over the loop's wall time.
+    pub share: f64,
+}
+
+/// The loop's wall time by stage: the controller (`Controller::step`, every control tick), the
+/// physics (one Rapier step, or the exact integration with `--physics none`, every physics
+/// step), the recording (the tick sink: encoding the tick into MCAP messages on the loop's
+/// thread; the log's writer thread compresses and writes them on another core) and the rest
+/// of the loop (state reads, finiteness checks, obstacle poses, the summary itself).
+#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
+pub struct StageTimes {
+    /// `Controller::step`.
+    pub controller: StageTime,
+    /// The physics step.
+    pub physics: StageTime,
+    /// The tick sink (the MCAP recorder).
+    pub recording: StageTime,
+    /// The rest of the loop's wall time, s.
+    pub rest_s: f64,
+    /// `rest_s` over the loop's wall time.
+    pub rest_share: f64,
+}
+
+/// A stage of the simulation tick, for [`SummaryBuilder::add_time`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// `Controller::step`.
+    Controller,
+    /// The physics step.
+    Physics,
+    /// The tick sink.
+    Recording,
 }
 
 /// Accumulates a [`Summary`] from the ticks.
@@ -112,15 +159,17 @@ pub struct SummaryBuilder {
     reorderings: u64,
     velocity_limited_ticks: u64,
     position_limited_ticks: u64,
-    step_times: StepTimes,
+    /// Per [`Stage`], in its order.
+    stage_times: [StepTimes; 3],
 }
 
-/// Controller step times as a histogram of 100 bins a decade from 1 ns to 10 s: the median to
-/// within 1.2 %, in memory that does not grow with the run.
+/// Step times as a histogram of 100 bins a decade from 1 ns to 10 s: the median to within
+/// 1.2 %, in memory that does not grow with the run; and their sum.
 #[derive(Clone, Debug)]
 struct StepTimes {
     counts: Box<[u64; StepTimes::BINS]>,
     total: u64,
+    sum_s: f64,
 }
 
 impl StepTimes {
@@ -132,6 +181,7 @@ impl StepTimes {
         StepTimes {
             counts: Box::new([0; StepTimes::BINS]),
             total: 0,
+            sum_s: 0.0,
         }
     }
 
@@ -141,6 +191,19 @@ impl StepTimes {
         let bin = if bin.is_nan() { 0.0 } else { bin };
         self.counts[bin.clamp(0.0, (Self::BINS - 1) as f64) as usize] += 1;
         self.total += 1;
+        if seconds.is_finite() {
+            self.sum_s += seconds;
+        }
+    }
+
+    /// The stage's figures, `share` of `wall` seconds.
+    fn stage(&self, wall: f64) -> StageTime {
+        StageTime {
+            calls: self.total,
+            median_us: self.median() * 1e6,
+            total_s: self.sum_s,
+            share: self.sum_s / wall.max(1e-9),
+        }
     }
 
     /// The geometric centre of the bin holding the `total / 2`-th smallest time (0-based), s.
@@ -204,8 +267,13 @@ impl SummaryBuilder {
             reorderings: 0,
             velocity_limited_ticks: 0,
             position_limited_ticks: 0,
-            step_times: StepTimes::new(),
+            stage_times: [StepTimes::new(), StepTimes::new(), StepTimes::new()],
         }
+    }
+
+    /// Adds `seconds` of wall time spent in `stage` (one call). Allocates nothing.
+    pub fn add_time(&mut self, stage: Stage, seconds: f64) {
+        self.stage_times[stage as usize].add(seconds);
     }
 
     /// Adds one controller tick; `step_seconds` is how long the controller step took.
@@ -244,7 +312,7 @@ impl SummaryBuilder {
         self.reorderings += u64::from(record.order_changed);
         self.velocity_limited_ticks += u64::from(record.velocity_scale < 1.0);
         self.position_limited_ticks += u64::from(record.position_limited.iter().any(|&l| l));
-        self.step_times.add(step_seconds);
+        self.add_time(Stage::Controller, step_seconds);
     }
 
     /// The summary. `names` are (scene, solver, policy, physics).
@@ -262,7 +330,17 @@ impl SummaryBuilder {
         for (r, sq) in self.joint_rates.iter_mut().zip(&self.rate_sq) {
             r.rms = (sq / n).sqrt();
         }
-        let median = self.step_times.median();
+        let [controller, physics, recording] =
+            self.stage_times.each_ref().map(|t| t.stage(wall_time));
+        let rest_s =
+            (wall_time - controller.total_s - physics.total_s - recording.total_s).max(0.0);
+        let stages = StageTimes {
+            controller,
+            physics,
+            recording,
+            rest_s,
+            rest_share: rest_s / wall_time.max(1e-9),
+        };
         let simulated_time = self.ticks as f64 * self.dt;
         Summary {
             scene: names[0].into(),
@@ -281,7 +359,8 @@ impl SummaryBuilder {
             contacts,
             velocity_limited_ticks: self.velocity_limited_ticks,
             position_limited_ticks: self.position_limited_ticks,
-            controller_time_median_us: median * 1e6,
+            controller_time_median_us: controller.median_us,
+            stages,
         }
     }
 }
@@ -392,9 +471,34 @@ impl Summary {
         let _ = writeln!(s, "position-limited ticks {}", self.position_limited_ticks);
         let _ = writeln!(
             s,
-            "controller step        {:.2} µs median",
-            self.controller_time_median_us
+            "\n{:<12} {:>8} {:>12} {:>10} {:>7}",
+            "stage", "calls", "median [µs]", "total [s]", "share"
         );
+        let st = &self.stages;
+        for (name, t) in [
+            ("controller", &st.controller),
+            ("physics", &st.physics),
+            ("recording", &st.recording),
+        ] {
+            let _ = writeln!(
+                s,
+                "{name:<12} {:>8} {:>12.2} {:>10.4} {:>6.1}%",
+                t.calls,
+                t.median_us,
+                t.total_s,
+                100.0 * t.share
+            );
+        }
+        let _ = writeln!(
+            s,
+            "{:<12} {:>8} {:>12} {:>10.4} {:>6.1}%",
+            "rest",
+            "",
+            "",
+            st.rest_s,
+            100.0 * st.rest_share
+        );
+        let _ = writeln!(s);
         let _ = writeln!(
             s,
             "simulated {:.3} s ({} ticks) in {:.3} s wall: {:.1}x real time",
