@@ -164,7 +164,10 @@ fn an_attachment_shorter_than_its_own_header_ends_the_recovery_without_a_panic()
         lost_bytes: 9 + 32,
         ..reference
     };
-    assert_eq!(done, lost, "what came before is kept, the record counts as lost");
+    assert_eq!(
+        done, lost,
+        "what came before is kept, the record counts as lost"
+    );
 }
 
 #[test]
