@@ -63,7 +63,8 @@ impl SnsSolution {
     pub fn saturated(&self) -> &[bool] {
         &self.saturated
     }
-    /// Solves of the priority solver this call took (1 when the box was not reached).
+    /// Factorizations (priority solves) this call took: 1 when the box was not reached; a level
+    /// answered from the unbounded solve's factorization ([`SolverKind::Tpm`]) takes none.
     pub fn solves(&self) -> usize {
         self.solves
     }
@@ -104,8 +105,25 @@ pub struct SnsSolver {
     rtol: f64,
     /// The levels run on the stack of the unbounded solve ([`SnsSolution::unbounded`]).
     known_full: bool,
-    /// The solver's last solve is that of the accepted full stack.
-    solved_final: bool,
+    /// Where the accepted last level's solution came from, if from a solve of the full stack.
+    final_from: Option<Source>,
+    /// The unbounded solve's solver: with TPM its factorization also gives every level that
+    /// has nothing saturated, dropped or scaled ([`Solver::resolve`]).
+    fast: Solver,
+    /// Whether [`SnsSolver::last_solve`] is `fast`'s.
+    last_is_fast: bool,
+    /// A level's targets for `fast`, and the solution of [`SnsSolver::solve_first`].
+    rhs: Vec<f64>,
+    xs: Vec<f64>,
+}
+
+/// Which solver holds a level's solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Source {
+    /// The unbounded solve's factorization, with the level's targets.
+    Fast,
+    /// A solve of the level's stack.
+    Solver,
 }
 
 impl SnsSolver {
@@ -140,7 +158,11 @@ impl SnsSolver {
             full: Some(Stack::new(n, max_rows + n, max_tasks + 1)),
             rtol: RESIDUAL_RTOL,
             known_full: false,
-            solved_final: false,
+            final_from: None,
+            fast: Solver::new(n, max_rows + n, max_tasks + 1).with_residuals(false),
+            last_is_fast: false,
+            rhs: vec![0.0; max_rows + n],
+            xs: vec![0.0; n],
         }
     }
 
@@ -170,7 +192,11 @@ impl SnsSolver {
     /// (saturated variables substituted, scaled targets, dropped tasks zeroed), whose F and
     /// task states describe the command.
     pub fn last_solve(&self) -> &Solution {
-        self.solver.solution()
+        if self.last_is_fast {
+            self.fast.solution()
+        } else {
+            self.solver.solution()
+        }
     }
 
     /// Solves `stack` with every `x_j` in `[lo[j], hi[j]]` (`lo <= hi`, possibly infinite); a
@@ -263,7 +289,8 @@ impl SnsSolver {
             stack
         };
         // Fast path: the unbounded solution.
-        let x = self.solver.solve(kind, stack, damping)?.x();
+        let x = self.fast.solve(kind, stack, damping)?.x();
+        self.last_is_fast = true;
         self.sol.x.copy_from_slice(x.as_slice());
         self.sol.unbounded.copy_from_slice(x.as_slice());
         if inside(&self.sol.x, lo, hi) {
@@ -324,11 +351,12 @@ impl SnsSolver {
         for j in 0..n {
             self.x_accepted[j] = 0.0_f64.clamp(lo[j], hi[j]);
         }
-        self.solved_final = false;
+        self.final_from = None;
         for k in 0..l {
             self.level(kind, stack, damping, lo, hi, k)?;
         }
-        if !self.solved_final {
+        self.last_is_fast = self.final_from == Some(Source::Fast);
+        if self.final_from.is_none() {
             self.build(stack, l, None);
             self.solver.solve(kind, &self.work, damping)?;
             self.sol.solves += 1;
@@ -362,21 +390,18 @@ impl SnsSolver {
             && k + 1 == stack.len()
             && (0..k).all(|i| !self.dropped[i] && self.sol.scales[i] == 1.0);
         let mut reachable: Option<f64> = None;
-        // Whether the solver holds x_full's solve (not so for a reused unbounded solution).
-        let mut held = false;
+        // Which solver holds x_full's solve (none for a reused unbounded solution).
+        let mut held = None;
         let mut first = true;
         loop {
             // x_full: tasks 0..=k at their targets.
             if std::mem::take(&mut first) && unbounded {
                 self.x_full.copy_from_slice(&self.sol.unbounded);
             } else {
-                self.build(stack, k + 1, None);
-                let x = self.solver.solve(kind, &self.work, damping)?.x();
-                self.sol.solves += 1;
+                held = Some(self.solve_first(kind, stack, damping, k + 1, None, false)?);
                 for j in 0..n {
-                    self.x_full[j] = self.fixed[j].unwrap_or(x[j]);
+                    self.x_full[j] = self.fixed[j].unwrap_or(self.xs[j]);
                 }
-                held = true;
             }
             let rk = self.residual(stack, k, &self.x_full, 1.0);
             if free && reachable.is_none() {
@@ -389,7 +414,7 @@ impl SnsSolver {
                         + match reachable {
                             Some(r) => r,
                             None => {
-                                held = false;
+                                held = None;
                                 let r = self.reachable(kind, stack, damping, k)?;
                                 *reachable.insert(r)
                             }
@@ -407,16 +432,16 @@ impl SnsSolver {
                 self.sol.scales[k] = 1.0;
                 self.x_accepted.copy_from_slice(&self.x_full);
                 self.reference[k] = rk;
-                // The solver holds this solve: at the last level it is the final one.
-                self.solved_final = held && k + 1 == stack.len();
+                // At the last level, this solve is the final one.
+                if k + 1 == stack.len() {
+                    self.final_from = held;
+                }
                 return Ok(());
             }
             // x_a: task k held at zero; x(s) = x_a + s (x_full - x_a).
-            self.build(stack, k + 1, Some(k));
-            let x = self.solver.solve(kind, &self.work, damping)?.x();
-            self.sol.solves += 1;
+            self.solve_first(kind, stack, damping, k + 1, Some(k), false)?;
             for j in 0..n {
-                self.x_a[j] = self.fixed[j].unwrap_or(x[j]);
+                self.x_a[j] = self.fixed[j].unwrap_or(self.xs[j]);
             }
             let (s_min, s_max, critical, worst) = self.scan(lo, hi);
             if s_min <= s_max && s_max > best_scale {
@@ -492,14 +517,54 @@ impl SnsSolver {
         damping: &Damping,
         k: usize,
     ) -> Result<f64, PriorityError> {
-        self.saved_fixed.copy_from_slice(&self.fixed);
-        self.fixed.fill(None);
-        self.build(stack, k + 1, None);
-        self.fixed.copy_from_slice(&self.saved_fixed);
+        self.solve_first(kind, stack, damping, k + 1, None, true)?;
+        self.x_a.copy_from_slice(&self.xs);
+        Ok(self.residual(stack, k, &self.x_a, 1.0))
+    }
+
+    /// `xs` = the solution of [`SnsSolver::build`]'s stack of the first `len` tasks (with no
+    /// variable saturated if `unsaturated`). With TPM, and nothing saturated, dropped or scaled
+    /// among them, from the unbounded solve's factorization with the level's targets (a
+    /// fraction of a solve); otherwise solved.
+    fn solve_first(
+        &mut self,
+        kind: SolverKind,
+        stack: &Stack,
+        damping: &Damping,
+        len: usize,
+        zero: Option<usize>,
+        unsaturated: bool,
+    ) -> Result<Source, PriorityError> {
+        let plain = (0..len).all(|i| !self.dropped[i] && self.sol.scales[i] == 1.0);
+        if kind == SolverKind::Tpm
+            && self.known_full
+            && plain
+            && (unsaturated || self.fixed.iter().all(Option::is_none))
+        {
+            let rows = stack.task_rows(len - 1).end;
+            let (_, b) = stack.raw();
+            self.rhs[..rows].copy_from_slice(&b[..rows]);
+            if let Some(z) = zero {
+                self.rhs[stack.task_rows(z)]
+                    .iter_mut()
+                    .for_each(|v| *v *= 0.0);
+            }
+            let x = self.fast.resolve(&self.rhs[..rows], len);
+            self.xs.copy_from_slice(x);
+            return Ok(Source::Fast);
+        }
+        if unsaturated {
+            self.saved_fixed.copy_from_slice(&self.fixed);
+            self.fixed.fill(None);
+        }
+        self.build(stack, len, zero);
+        if unsaturated {
+            self.fixed.copy_from_slice(&self.saved_fixed);
+        }
         let x = self.solver.solve(kind, &self.work, damping)?.x();
         self.sol.solves += 1;
-        self.x_a.copy_from_slice(x.as_slice());
-        Ok(self.residual(stack, k, &self.x_a, 1.0))
+        self.xs.copy_from_slice(x.as_slice());
+        Ok(Source::Solver)
     }
 
     /// `work` = the first `len` tasks of `stack` with the accepted scales, dropped tasks
@@ -587,11 +652,12 @@ mod tests {
     }
 
     /// Task 0 fits; task 1's minimum-norm solution leaves the box, which one saturation
-    /// mends. The last level starts from the unbounded solution, the lazy reachability test
-    /// needs no solve (task 1 meets its target), and the accepted last level is the final
-    /// solve: four solves (fast path, level 0, x_a, the saturated level 1), not eight.
+    /// mends. Level 0 and task 1's x_a come from the unbounded solve's factorization, the last
+    /// level starts from the unbounded solution, the lazy reachability test needs no solve
+    /// (task 1 meets its target), and the accepted last level is the final solve: two solves
+    /// (the unbounded one and the saturated level 1), where each step used to take one (8).
     #[test]
-    fn a_lowest_task_mended_by_one_saturation_takes_four_solves() {
+    fn a_lowest_task_mended_by_one_saturation_takes_two_solves() {
         let mut st = Stack::new(3, 3, 2);
         st.push(dmatrix![1.0, 0.0, 0.0].as_view(), &[0.5]).unwrap();
         st.push(dmatrix![0.0, 1.0, 1.0].as_view(), &[3.0]).unwrap();
@@ -601,6 +667,21 @@ mod tests {
         }
         assert_eq!(r.saturated(), &[false, true, false]);
         assert_eq!(r.scales(), &[1.0, 1.0]);
+        assert_eq!(r.solves(), 2);
+        // Siciliano–Slotine has no factorization to reuse: the same answer in four.
+        let mut ss = SnsSolver::new(3, 3, 2);
+        let r = ss
+            .solve(
+                SolverKind::SicilianoSlotine,
+                &st,
+                &Damping::none(),
+                &[-INF; 3],
+                &[INF, 1.0, 2.5],
+            )
+            .unwrap();
+        for (v, e) in r.x().iter().zip([0.5, 1.0, 2.0]) {
+            assert!((v - e).abs() < 1e-12, "{:?}", r.x());
+        }
         assert_eq!(r.solves(), 4);
     }
 

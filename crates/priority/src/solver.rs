@@ -119,6 +119,12 @@ pub(crate) struct Workspace {
     pub pk: Vec<f64>,
     /// TPM: copy of the blocks above the current pivot (ld max_rows).
     pub c: Vec<f64>,
+    /// TPM, kept for [`Solver::resolve`]: each task's `G_ik` (i < k) as it stood before step
+    /// k (ld max_rows), and its pivot: `R_kk` (ld max_rows) where `triangular[s_k]`, else
+    /// `P_k` (ld m_k) from offset `s_k max_rows`.
+    pub above: Vec<f64>,
+    pub pivots: Vec<f64>,
+    pub triangular: Vec<bool>,
     pub coef: Vec<f64>,
     /// A task's Gram matrix and its Cholesky factor (m_k x m_k, ld m_k).
     pub gram: Vec<f64>,
@@ -162,6 +168,9 @@ impl Solver {
             v: vec![0.0; mr * mr],
             pk: vec![0.0; mr * mr],
             c: vec![0.0; mr * mr],
+            above: vec![0.0; mr * mr],
+            pivots: vec![0.0; mr * mr],
+            triangular: vec![false; mr],
             coef: vec![0.0; mr],
             gram: vec![0.0; mr * mr],
             chol: vec![0.0; mr * mr],
@@ -250,6 +259,18 @@ impl Solver {
             sol.residuals.clear();
         }
         Ok(&self.sol)
+    }
+
+    /// After a [`SolverKind::Tpm`] solve of a stack, the x of the same factorization for the
+    /// stack's first `tasks` tasks with targets `b` (an entry per row of those tasks): the
+    /// solution of those tasks alone, with the rank decisions of the whole stack. Only x
+    /// changes in [`Solver::solution`].
+    pub(crate) fn resolve(&mut self, b: &[f64], tasks: usize) -> &[f64] {
+        debug_assert!(self.sol.kind == SolverKind::Tpm && tasks < self.sol.starts.len());
+        let rows = self.sol.starts[tasks];
+        let x = self.sol.x.as_mut_slice();
+        crate::tpm::resolve(&mut self.ws, &self.sol.starts, self.n, b, rows, x);
+        x
     }
 
     /// Validates the stack and returns the largest row norm of A.

@@ -71,6 +71,48 @@ pub(crate) fn solve(
     }
 }
 
+/// `x` of the factorization of the last [`solve`] for another right-hand side `b` of its
+/// first `rows` rows (a whole number of tasks): `w = E^T b` replayed from the kept blocks
+/// `G_ik` and pivots `P_k`, then `x = Q w`. The Gram–Schmidt and the elimination of a stack's
+/// first tasks do not depend on the later ones, so this is the solution of those tasks alone
+/// with targets `b`, in the arithmetic of [`solve`].
+pub(crate) fn resolve(
+    ws: &mut Workspace,
+    starts: &[usize],
+    n: usize,
+    b: &[f64],
+    rows: usize,
+    x: &mut [f64],
+) {
+    let mr = ws.mr;
+    for k in starts.windows(2).take_while(|r| r[0] < rows) {
+        let (s, mk) = (k[0], k[1] - k[0]);
+        for j in 0..mk {
+            let col = &ws.above[(s + j) * mr..(s + j) * mr + s];
+            ws.t1[j] = b[s + j] - dot(col, &b[..s]);
+        }
+        if ws.triangular[s] {
+            for a in 0..mk {
+                let ra = &ws.pivots[(s + a) * mr + s..(s + a) * mr + s + a + 1];
+                ws.w[s + a] = (ws.t1[a] - dot(&ra[..a], &ws.w[s..s + a])) / ra[a];
+            }
+        } else {
+            let pk = &ws.pivots[s * mr..s * mr + mk * mk];
+            for a in 0..mk {
+                ws.w[s + a] = dot(&pk[a * mk..(a + 1) * mk], &ws.t1[..mk]);
+            }
+        }
+    }
+    x.fill(0.0);
+    for (&wi, qi) in ws.w[..rows].iter().zip(ws.q.chunks_exact(n)) {
+        if wi != 0.0 {
+            for (xc, qc) in x.iter_mut().zip(qi) {
+                *xc += wi * qc;
+            }
+        }
+    }
+}
+
 /// Classical Gram–Schmidt with selective re-orthogonalization on the columns of `A^T`, in stack
 /// order: `A^T = Q R`, R upper triangular (m x m), written into `ws.g` where the elimination
 /// works on it in place. A column whose remainder has norm at most
@@ -151,12 +193,22 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
         let (rank, known) = pivot_pinv(ws, s, mk, damping, cut, &mut sol.sigma);
         push_state(sol, rank, mk, known);
 
-        // w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i)
+        // w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i); G_ik and P_k kept for `resolve`.
         for j in 0..mk {
             let col = &ws.g[(s + j) * mr..(s + j) * mr + s];
+            ws.above[(s + j) * mr..(s + j) * mr + s].copy_from_slice(col);
             ws.t1[j] = b[s + j] - dot(col, &b[..s]);
         }
         let triangular = mk > 1 && !known;
+        ws.triangular[s] = triangular;
+        if triangular {
+            for a in 0..mk {
+                let at = (s + a) * mr + s..(s + a) * mr + s + a + 1;
+                ws.pivots[at.clone()].copy_from_slice(&ws.g[at]);
+            }
+        } else {
+            ws.pivots[s * mr..s * mr + mk * mk].copy_from_slice(&ws.pk[..mk * mk]);
+        }
         if triangular {
             // R_kk^T w_k = t: forward substitution, R_kk^T lower triangular.
             for a in 0..mk {
@@ -322,7 +374,7 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::Solver;
+    use crate::{Solver, SolverKind};
 
     /// The unrolled QR for n = 6 and 7 does the generic one's arithmetic: bit-identical Q, R
     /// and dependency flags, on stacks with a dependent and a nearly dependent row.
@@ -360,6 +412,76 @@ mod tests {
                 generic.dependent[4],
                 "row 4 is a combination of rows 0 and 3"
             );
+        }
+    }
+
+    /// A new right-hand side through the kept factorization gives what a fresh solve of the
+    /// stack's first tasks with that b gives: damped (pivots by SVD and by the Cholesky test),
+    /// with a dependent row and m > n; the whole stack bit for bit.
+    #[test]
+    fn resolve_equals_a_fresh_solve_of_the_stacks_first_tasks() {
+        let n = 7;
+        let row = |i: usize, j: usize| ((i * 13 + j * 7) as f64 * 0.71).sin();
+        let dims = [3, 1, 2, 1, 3];
+        let build = |len: usize, b: &dyn Fn(usize) -> f64| {
+            let mut st = Stack::new(n, 10, 5);
+            let mut r0 = 0;
+            for &m in &dims[..len] {
+                let (mut a, mut bb) = st.push_rows(m).unwrap();
+                for r in 0..m {
+                    for j in 0..n {
+                        a[(r, j)] = if r0 + r == 4 {
+                            0.5 * row(0, j) - row(2, j)
+                        } else {
+                            row(r0 + r, j)
+                        };
+                    }
+                    bb[r] = b(r0 + r);
+                }
+                r0 += m;
+            }
+            st
+        };
+        let b1 = |i: usize| (i as f64 * 0.3).cos();
+        let b2 = |i: usize| 0.2 - (i as f64 * 1.7).sin();
+        let dampings = [
+            Damping::none(),
+            Damping {
+                sigma_threshold: 0.05,
+                lambda_max: 0.1,
+            },
+            Damping {
+                sigma_threshold: 0.6,
+                lambda_max: 0.2,
+            },
+        ];
+        for damping in dampings {
+            let mut solver = Solver::new(n, 10, 5);
+            solver
+                .solve(SolverKind::Tpm, &build(5, &b1), &damping)
+                .unwrap();
+            let b2v: Vec<f64> = (0..10).map(b2).collect();
+            for len in 1..=5 {
+                let x = solver.resolve(&b2v, len).to_vec();
+                let mut fresh = Solver::new(n, 10, 5);
+                let st = build(len, &b2);
+                let expected: Vec<f64> = fresh
+                    .solve(SolverKind::Tpm, &st, &damping)
+                    .unwrap()
+                    .x()
+                    .iter()
+                    .copied()
+                    .collect();
+                for (a, e) in x.iter().zip(&expected) {
+                    assert!(
+                        (a - e).abs() <= 1e-14 * e.abs().max(1.0),
+                        "{damping:?}, first {len} tasks: {x:?} against {expected:?}"
+                    );
+                }
+                if len == 5 {
+                    assert_eq!(x, expected, "the whole stack, bit for bit");
+                }
+            }
         }
     }
 }
