@@ -17,7 +17,7 @@ cd "$(dirname "$0")/.."
 seconds="${1:?usage: fuzz/run.sh SECONDS [TARGET...]}"
 shift
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(scene urdf stack_json recover)
+[ ${#targets[@]} -gt 0 ] || targets=(scene urdf stack_json recover read_log)
 : "${TIMEOUT:=10}" "${RSS_MB:=2048}"
 export RUSTC_BOOTSTRAP=1
 
@@ -33,12 +33,14 @@ failed=0
 rows=()
 for t in "${targets[@]}"; do
     corpus="fuzz/corpus/$t"
+    seeds="fuzz/seeds/$t"
+    [ "$t" != read_log ] || seeds=fuzz/seeds/recover # both read logs
     mkdir -p "$corpus" "fuzz/artifacts/$t"
     log="fuzz/artifacts/$t/fuzz.log"
     echo "== $t: ${seconds} s (timeout ${TIMEOUT} s an input, RSS limit ${RSS_MB} MiB)"
     status=0
     start="$(date +%s)"
-    cargo fuzz run --sanitizer none "$t" "$corpus" "fuzz/seeds/$t" -- \
+    cargo fuzz run --sanitizer none "$t" "$corpus" "$seeds" -- \
         -max_total_time="$seconds" -timeout="$TIMEOUT" -rss_limit_mb="$RSS_MB" \
         -print_final_stats=1 >"$log" 2>&1 || status=$?
     elapsed=$(($(date +%s) - start))
@@ -46,8 +48,8 @@ for t in "${targets[@]}"; do
     runs="$(stat number_of_executed_units)"
     speed="$(stat average_exec_per_sec)"
     rss="$(stat peak_rss_mb)"
-    files="$(find "$corpus" "fuzz/seeds/$t" -type f | wc -l)"
-    bytes="$(cat "$corpus"/* "fuzz/seeds/$t"/* 2>/dev/null | wc -c)"
+    files="$(find "$corpus" "$seeds" -type f | wc -l)"
+    bytes="$(cat "$corpus"/* "$seeds"/* 2>/dev/null | wc -c)"
     if [ "$status" -eq 0 ]; then
         outcome="ok: no crash, hang or out-of-memory"
     else

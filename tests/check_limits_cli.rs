@@ -173,5 +173,5 @@ fn a_damaged_log_is_an_error_not_a_panic() {
         assert!(err.contains(path.to_str().unwrap()), "{err}");
         damaged += 1;
     }
-    assert!(damaged >= 3);
+    assert!(damaged >= 4);
 }

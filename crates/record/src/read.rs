@@ -79,18 +79,23 @@ impl CommandLog {
             path: path.to_path_buf(),
             source,
         })?;
+        CommandLog::from_bytes(path, &bytes)
+    }
+
+    /// Reads a log's `bytes`; errors name `path`.
+    pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<CommandLog, ReadError> {
         let mcap_error = |source| ReadError::Mcap {
             path: path.to_path_buf(),
             source,
         };
-        crate::recover::check_damage(&bytes).map_err(mcap_error)?;
+        crate::recover::check_damage(bytes).map_err(mcap_error)?;
         let mut log = CommandLog::default();
         let start_ns = |run: &BTreeMap<String, String>| -> u64 {
             run.get("start_offset_ns")
                 .and_then(|v| v.parse().ok())
                 .unwrap_or(0)
         };
-        for record in mcap::read::LinearReader::new(&bytes).map_err(mcap_error)? {
+        for record in mcap::read::LinearReader::new(bytes).map_err(mcap_error)? {
             if let mcap::records::Record::Metadata(m) = record.map_err(mcap_error)? {
                 match m.name.as_str() {
                     "run" => log.run = m.metadata,
@@ -103,7 +108,7 @@ impl CommandLog {
         let mut priority: BTreeMap<u64, bool> = BTreeMap::new();
         let mut commands = 0usize;
         let mut times_ns = Vec::new();
-        for (index, message) in mcap::MessageStream::new(&bytes)
+        for (index, message) in mcap::MessageStream::new(bytes)
             .map_err(mcap_error)?
             .enumerate()
         {

@@ -141,10 +141,11 @@ impl<W: Write + Seek> Copy<'_, W> {
                 }
             }
             Record::Chunk { header, data } => {
-                if self.writer.is_none() || header.uncompressed_size > MAX_RECORD_BYTES {
+                if self.writer.is_none() {
                     return Ok(Next::Stop);
                 }
-                // A chunk whose records do not all decode (a bad CRC, a cut) is not copied.
+                // A chunk whose records do not all decode (a bad CRC, a cut, a size over the
+                // limit) is not copied.
                 let Ok(records) = chunk_records(raw, &header, &data) else {
                     return Ok(Next::Stop);
                 };
@@ -333,6 +334,9 @@ fn chunk_records(
     header: &ChunkHeader,
     payload: &[u8],
 ) -> Result<Vec<Record<'static>>, McapError> {
+    if header.uncompressed_size > MAX_RECORD_BYTES {
+        return Err(McapError::ChunkTooLarge(header.uncompressed_size));
+    }
     if header.compression.is_empty() && !records_fit(payload) {
         return Err(McapError::UnexpectedEoc);
     }

@@ -171,6 +171,18 @@ fn an_attachment_shorter_than_its_own_header_ends_the_recovery_without_a_panic()
 }
 
 #[test]
+fn a_chunk_claiming_2_pow_60_uncompressed_bytes_fails_the_damage_check_not_the_allocator() {
+    // Found by the read_log target: `check_damage`, unlike `recover`, took the claimed size as
+    // the record length limit, and a record claiming 2^59 bytes went to the reader's buffer.
+    let mut log = good_prefix();
+    let content = message_head(1 << 59, 8);
+    let frame = zstd_raw_frame(&content);
+    log.extend(chunk("zstd", 1 << 60, frame.len() as u64, &frame));
+    assert!(record::recover::check_damage(&log).is_err());
+    assert_eq!(recovered(&log), recovered(&good_prefix()));
+}
+
+#[test]
 fn the_fuzzers_crash_inputs_recover_without_a_panic() {
     let seeds = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/recover");
     let mut crashes = 0;
@@ -193,5 +205,5 @@ fn the_fuzzers_crash_inputs_recover_without_a_panic() {
         );
         crashes += 1;
     }
-    assert!(crashes >= 3, "the crash inputs are in {}", seeds.display());
+    assert!(crashes >= 4, "the crash inputs are in {}", seeds.display());
 }
