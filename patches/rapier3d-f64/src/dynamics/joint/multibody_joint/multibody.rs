@@ -47,19 +47,63 @@ fn concat_rb_mass_matrix(mass: Vector, inertia: Real) -> SMatrix<Real, SPATIAL_D
     result
 }
 
+/// Adds one body's share of the joint-space mass matrices: `mass += Jᵀ M J` and
+/// `acc_mass += Jᵀ M' J`, with `J` the body's Jacobian (linear rows first), `M` the body's
+/// spatial mass matrix `diag(mass) ⊕ inertia` and `M'` the same with `augmented_inertia`
+/// (the inertia plus its gyroscopic derivative times dt). Equal to two `quadform`s with the
+/// 6 × 6 matrices `M` and `M'`, but uses their block structure, computes the products of the
+/// linear rows once for both, and touches only the leading `active` × `active` block (the
+/// columns of `J` past `active` must be zero).
 #[cfg(feature = "dim3")]
-fn concat_rb_mass_matrix(
-    mass: Vector,
+fn add_body_mass_quadforms(
+    mass: &mut DMatrix<Real>,
+    acc_mass: &mut DMatrix<Real>,
+    jacobian: &Jacobian<Real>,
+    active: usize,
+    body_mass: Vector,
     inertia: na::Matrix3<Real>,
-) -> SMatrix<Real, SPATIAL_DIM, SPATIAL_DIM> {
-    let mut result = SMatrix::<Real, SPATIAL_DIM, SPATIAL_DIM>::zeros();
-    result[(0, 0)] = mass.x;
-    result[(1, 1)] = mass.y;
-    result[(2, 2)] = mass.z;
-    result
-        .fixed_view_mut::<ANG_DIM, ANG_DIM>(DIM, DIM)
-        .copy_from(&inertia);
-    result
+    augmented_inertia: na::Matrix3<Real>,
+) {
+    let m = na::Vector3::new(body_mass.x, body_mass.y, body_mass.z);
+    for c in 0..active {
+        let jc = jacobian.column(c);
+        let mv = jc.fixed_rows::<3>(0).component_mul(&m);
+        let jw = jc.fixed_rows::<3>(3);
+        let iw = inertia * jw;
+        let aw = augmented_inertia * jw;
+        for r in 0..active {
+            let jr = jacobian.column(r);
+            let linear = jr.fixed_rows::<3>(0).dot(&mv);
+            let jwr = jr.fixed_rows::<3>(3);
+            mass[(r, c)] += linear + jwr.dot(&iw);
+            acc_mass[(r, c)] += linear + jwr.dot(&aw);
+        }
+    }
+}
+
+#[cfg(feature = "dim2")]
+fn add_body_mass_quadforms(
+    mass: &mut DMatrix<Real>,
+    acc_mass: &mut DMatrix<Real>,
+    jacobian: &Jacobian<Real>,
+    active: usize,
+    body_mass: Vector,
+    inertia: Real,
+    augmented_inertia: Real,
+) {
+    let j = jacobian.columns(0, active);
+    mass.view_mut((0, 0), (active, active)).quadform(
+        1.0,
+        &concat_rb_mass_matrix(body_mass, inertia),
+        &j,
+        1.0,
+    );
+    acc_mass.view_mut((0, 0), (active, active)).quadform(
+        1.0,
+        &concat_rb_mass_matrix(body_mass, augmented_inertia),
+        &j,
+        1.0,
+    );
 }
 
 /// A holonomic coupling between two generalized coordinates of a single
@@ -785,11 +829,19 @@ impl Multibody {
                 link_j.copy_from(parent_j);
 
                 {
+                    // The parent's columns past its own DoFs are zero (assembly ids are
+                    // parent-first): the product needs only the columns up to the parent's.
+                    let parent_active = parent_link.assembly_id + parent_link.joint.ndofs();
                     let mut link_j_v = link_j.fixed_rows_mut::<DIM>(0);
                     let parent_j_w = parent_j.fixed_rows::<ANG_DIM>(DIM);
 
                     let shift_tr = vect_to_na(link.shift02).gcross_matrix_tr();
-                    link_j_v.gemm(1.0, &shift_tr, &parent_j_w, 1.0);
+                    link_j_v.columns_mut(0, parent_active).gemm(
+                        1.0,
+                        &shift_tr,
+                        &parent_j_w.columns(0, parent_active),
+                        1.0,
+                    );
                 }
             } else {
                 self.body_jacobians[i].fill(0.0);
@@ -807,11 +859,17 @@ impl Multibody {
             link_j_part += link_joint_j;
 
             {
+                let active = link.assembly_id + ndofs;
                 let link_j = &mut self.body_jacobians[i];
                 let (mut link_j_v, link_j_w) =
                     link_j.rows_range_pair_mut(0..DIM, DIM..DIM + ANG_DIM);
                 let shift_tr = vect_to_na(link.shift23).gcross_matrix_tr();
-                link_j_v.gemm(1.0, &shift_tr, &link_j_w, 1.0);
+                link_j_v.columns_mut(0, active).gemm(
+                    1.0,
+                    &shift_tr,
+                    &link_j_w.columns(0, active),
+                    1.0,
+                );
             }
         }
     }
@@ -881,16 +939,20 @@ impl Multibody {
                 augmented_inertia += gyroscopic_matrix * dt;
             }
 
-            // TODO: optimize that (knowing the structure of the augmented inertia matrix).
-            // TODO: this could be better optimized in 2D.
+            // The body's Jacobian columns past its own DoFs are zero (assembly ids are
+            // parent-first), so only the leading `active` x `active` block of both matrices
+            // receives anything from it.
+            let active = link.assembly_id + link.joint.ndofs();
             #[allow(clippy::useless_conversion)] // Needed in 3D, no-op in 2D
-            let rb_mass_matrix_wo_gyro = concat_rb_mass_matrix(rb_mass, rb_inertia.into());
-            #[allow(clippy::useless_conversion)] // Needed in 3D, no-op in 2D
-            let rb_mass_matrix = concat_rb_mass_matrix(rb_mass, augmented_inertia.into());
-            self.augmented_mass
-                .quadform(1.0, &rb_mass_matrix_wo_gyro, body_jacobian, 1.0);
-            self.acc_augmented_mass
-                .quadform(1.0, &rb_mass_matrix, body_jacobian, 1.0);
+            add_body_mass_quadforms(
+                &mut self.augmented_mass,
+                &mut self.acc_augmented_mass,
+                body_jacobian,
+                active,
+                rb_mass,
+                rb_inertia.into(),
+                augmented_inertia.into(),
+            );
 
             /*
              *
@@ -918,28 +980,39 @@ impl Multibody {
 
                 // [c1 - c0].gcross() * (JDot + JDot/u * qdot)"
                 let shift_cross_tr = vect_to_na(link.shift02).gcross_matrix_tr();
-                coriolis_v.gemm(1.0, &shift_cross_tr, parent_coriolis_w, 1.0);
+                coriolis_v.columns_mut(0, active).gemm(
+                    1.0,
+                    &shift_cross_tr,
+                    &parent_coriolis_w.columns(0, active),
+                    1.0,
+                );
 
                 // JDot (but the 2.0 originates from the sum of two identical terms in JDot and JDot/u * gdot)
                 let dvel_cross = vect_to_na(
                     rb.vels.angvel.gcross(link.shift02) + 2.0 * link.joint_velocity.linvel,
                 )
                 .gcross_matrix_tr();
-                coriolis_v.gemm(1.0, &dvel_cross, &parent_j_w, 1.0);
 
-                // JDot/u * qdot
-                coriolis_v.gemm(
+                // JDot/u * qdot; the three terms multiply `parent_j_w`: one product of their sum.
+                let parent_j_w_factor = dvel_cross
+                    + vect_to_na(link.joint_velocity.linvel).gcross_matrix_tr()
+                    + parent_w * shift_cross_tr;
+                coriolis_v.columns_mut(0, active).gemm(
                     1.0,
-                    &vect_to_na(link.joint_velocity.linvel).gcross_matrix_tr(),
-                    &parent_j_w,
+                    &parent_j_w_factor,
+                    &parent_j_w.columns(0, active),
                     1.0,
                 );
-                coriolis_v.gemm(1.0, &(parent_w * shift_cross_tr), &parent_j_w, 1.0);
 
                 #[cfg(feature = "dim3")]
                 {
                     let vel_wrt_joint_w = vect_to_na(link.joint_velocity.angvel).gcross_matrix();
-                    coriolis_w.gemm(-1.0, &vel_wrt_joint_w, &parent_j_w, 1.0);
+                    coriolis_w.columns_mut(0, active).gemm(
+                        -1.0,
+                        &vel_wrt_joint_w,
+                        &parent_j_w.columns(0, active),
+                        1.0,
+                    );
                 }
 
                 // JDot (but the 2.0 originates from the sum of two identical terms in JDot and JDot/u * gdot)
@@ -975,17 +1048,21 @@ impl Multibody {
             {
                 // [c3 - c2].gcross() * (JDot + JDot/u * qdot)
                 let shift_cross_tr = vect_to_na(link.shift23).gcross_matrix_tr();
-                coriolis_v.gemm(1.0, &shift_cross_tr, coriolis_w, 1.0);
-
-                // JDot
-                let dvel_cross = vect_to_na(rb.vels.angvel.gcross(link.shift23)).gcross_matrix_tr();
-                coriolis_v.gemm(1.0, &dvel_cross, &rb_j_w, 1.0);
-
-                // JDot/u * qdot
-                coriolis_v.gemm(
+                coriolis_v.columns_mut(0, active).gemm(
                     1.0,
-                    &(SimdAngVector::<Real>::from(rb.vels.angvel).gcross_matrix() * shift_cross_tr),
-                    &rb_j_w,
+                    &shift_cross_tr,
+                    &coriolis_w.columns(0, active),
+                    1.0,
+                );
+
+                // JDot, and JDot/u * qdot: both multiply `rb_j_w`, one product of their sum.
+                let dvel_cross = vect_to_na(rb.vels.angvel.gcross(link.shift23)).gcross_matrix_tr();
+                let rb_j_w_factor = dvel_cross
+                    + SimdAngVector::<Real>::from(rb.vels.angvel).gcross_matrix() * shift_cross_tr;
+                coriolis_v.columns_mut(0, active).gemm(
+                    1.0,
+                    &rb_j_w_factor,
+                    &rb_j_w.columns(0, active),
                     1.0,
                 );
             }
@@ -998,7 +1075,8 @@ impl Multibody {
              */
             {
                 let mut i_coriolis_dt_v = self.i_coriolis_dt.fixed_rows_mut::<DIM>(0);
-                i_coriolis_dt_v.copy_from(coriolis_v);
+                let mut i_coriolis_dt_v = i_coriolis_dt_v.columns_mut(0, active);
+                i_coriolis_dt_v.copy_from(&coriolis_v.columns(0, active));
                 let rb_mass_dt = vect_to_na(rb_mass * dt);
                 i_coriolis_dt_v
                     .column_iter_mut()
@@ -1014,11 +1092,23 @@ impl Multibody {
             #[cfg(feature = "dim3")]
             {
                 let mut i_coriolis_dt_w = self.i_coriolis_dt.fixed_rows_mut::<ANG_DIM>(DIM);
-                i_coriolis_dt_w.gemm(dt, &mat_to_na(rb_inertia), coriolis_w, 0.0);
+                i_coriolis_dt_w.columns_mut(0, active).gemm(
+                    dt,
+                    &mat_to_na(rb_inertia),
+                    &coriolis_w.columns(0, active),
+                    0.0,
+                );
             }
 
+            // Columns past `active` of `rb_j` and of the Coriolis terms are zero, as above.
             self.acc_augmented_mass
-                .gemm_tr(1.0, rb_j, &self.i_coriolis_dt, 1.0);
+                .view_mut((0, 0), (active, active))
+                .gemm_tr(
+                    1.0,
+                    &rb_j.columns(0, active),
+                    &self.i_coriolis_dt.columns(0, active),
+                    1.0,
+                );
         }
 
         /*
@@ -1865,6 +1955,44 @@ mod test {
         RigidBodySet, SoftBodySet,
     };
     use na::{DVector, RowDVector};
+
+    /// The structured body quadforms equal the two dense `quadform`s with the 6 × 6 spatial
+    /// mass matrices they replace.
+    #[cfg(feature = "dim3")]
+    #[test]
+    fn body_mass_quadforms_match_dense_quadforms() {
+        use super::{Jacobian, add_body_mass_quadforms};
+        use na::{DMatrix, Matrix3, SMatrix};
+        let n = 7;
+        let active = 5;
+        // Deterministic values; columns past `active` zero, as for a body's Jacobian.
+        let mut j = Jacobian::<Real>::zeros(n);
+        for c in 0..active {
+            for r in 0..SPATIAL_DIM {
+                j[(r, c)] = ((r * 7 + c * 3) as Real * 0.37).sin();
+            }
+        }
+        let mass = Vector::new(2.5, 2.5, 2.5);
+        let inertia = Matrix3::new(0.3, 0.01, 0.02, 0.01, 0.2, 0.03, 0.02, 0.03, 0.1);
+        let gyro = Matrix3::new(0.0, 0.004, -0.002, -0.003, 0.0, 0.001, 0.002, -0.001, 0.0);
+        let augmented = inertia + gyro;
+        let spatial = |i: &Matrix3<Real>| {
+            let mut m = SMatrix::<Real, SPATIAL_DIM, SPATIAL_DIM>::zeros();
+            m[(0, 0)] = mass.x;
+            m[(1, 1)] = mass.y;
+            m[(2, 2)] = mass.z;
+            m.fixed_view_mut::<3, 3>(3, 3).copy_from(i);
+            m
+        };
+        let start = DMatrix::<Real>::from_fn(n, n, |r, c| (r + 2 * c) as Real * 0.01);
+        let (mut expected, mut expected_acc) = (start.clone(), start.clone());
+        expected.quadform(1.0, &spatial(&inertia), &j, 1.0);
+        expected_acc.quadform(1.0, &spatial(&augmented), &j, 1.0);
+        let (mut got, mut got_acc) = (start.clone(), start);
+        add_body_mass_quadforms(&mut got, &mut got_acc, &j, active, mass, inertia, augmented);
+        assert!((got - expected).amax() < 1.0e-12);
+        assert!((got_acc - expected_acc).amax() < 1.0e-12);
+    }
 
     #[test]
     fn test_multibody_append() {
