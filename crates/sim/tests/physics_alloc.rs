@@ -1,6 +1,7 @@
 //! The obstacle field and the joint-state reads allocate nothing; a physics step's allocations
-//! are counted and printed: 8 per step, all inside Rapier (the multibody mass matrix,
-//! multibody.rs:1075–1083, and the staged island solver's buffers), none in `sim`.
+//! are counted and printed: 8 per step, all inside Rapier (the two LU factorizations of the
+//! multibody mass matrices, `Multibody::update_mass_matrix`, and the staged island solver's
+//! buffers), none in `sim`.
 
 use alloc_count::allocations_in as allocations;
 use control::ObstacleField;
