@@ -1,5 +1,5 @@
 //! The obstacle field and the joint-state reads allocate nothing; a physics step's allocations
-//! are counted and printed: 8 per step, all inside Rapier (the two LU factorizations of the
+//! are counted and printed: 8 to 9 per step, all inside Rapier (the two LU factorizations of the
 //! multibody mass matrices, `Multibody::update_mass_matrix`, and the staged island solver's
 //! buffers), none in `sim`.
 
