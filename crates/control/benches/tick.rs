@@ -1,32 +1,12 @@
 //! One full control tick: kinematics, tasks, costs, reordering and the prioritized solve, for
 //! the seed stack (end-effector, elevation, and the control points) with one obstacle.
 
-use control::{
-    Controller, ControllerConfig, ObstacleField, Policy, Proximity, TimeLaw, Trajectory,
-};
+use control::{Controller, ControllerConfig, Policy, TimeLaw, Trajectory};
 use criterion::{Criterion, criterion_group, criterion_main};
+use fixtures::Ball;
 use nalgebra::{Point3, Vector3};
 use priority::SolverKind;
 use std::hint::black_box;
-
-struct Ball(Point3<f64>, f64);
-
-impl ObstacleField for Ball {
-    fn len(&self) -> usize {
-        1
-    }
-    fn closest(&self, _: usize, p: &Point3<f64>) -> Proximity {
-        let d = p - self.0;
-        let n = d.norm();
-        Proximity {
-            point: self.0 + d * (self.1 / n),
-            distance: n - self.1,
-        }
-    }
-    fn name(&self, _: usize) -> &str {
-        "ball"
-    }
-}
 
 /// Benchmarks `controller`'s tick along its own command (q += q_dot dt), so every tick is one
 /// of a real run along the circle; the run restarts from q0 after its 9 s.
@@ -65,7 +45,10 @@ fn bench(c: &mut Criterion) {
     )
     .unwrap();
     // Beside the elbow: the elbow is dangerous, so every policy has a collision task in the stack.
-    let ball = Ball(Point3::new(0.4226, 0.0512, 0.5664), 0.04);
+    let ball = Ball {
+        centre: Point3::new(0.4226, 0.0512, 0.5664),
+        radius: 0.04,
+    };
     let mut group = c.benchmark_group("control_tick");
     // The seed stack's first entry again with only the position and velocity limits (no
     // acceleration band: the box rarely binds), beside the default (LWR4 acceleration limits).

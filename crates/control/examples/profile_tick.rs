@@ -15,29 +15,11 @@
 //! the first joint's command, which changes when the arithmetic does.
 
 use control::{
-    ControlPointSpec, Controller, ControllerConfig, LimitsSpec, ObstacleField, OrientationTarget,
-    Policy, Proximity, TaskSpec, TimeLaw, Trajectory,
+    ControlPointSpec, Controller, ControllerConfig, LimitsSpec, OrientationTarget, Policy,
+    TaskSpec, TimeLaw, Trajectory,
 };
+use fixtures::Ball;
 use nalgebra::{Point3, Vector3};
-
-struct Ball(Point3<f64>, f64);
-
-impl ObstacleField for Ball {
-    fn len(&self) -> usize {
-        1
-    }
-    fn closest(&self, _: usize, p: &Point3<f64>) -> Proximity {
-        let d = p - self.0;
-        let n = d.norm();
-        Proximity {
-            point: self.0 + d * (self.1 / n),
-            distance: n - self.1,
-        }
-    }
-    fn name(&self, _: usize) -> &str {
-        "ball"
-    }
-}
 
 fn main() {
     let case = std::env::args().nth(1).unwrap_or_else(|| "on".into());
@@ -84,7 +66,10 @@ fn main() {
         TimeLaw::Quintic { duration: 8.0 },
     )
     .expect("a valid circle");
-    let ball = Ball(Point3::new(0.4226, 0.0512, 0.5664), 0.04);
+    let ball = Ball {
+        centre: Point3::new(0.4226, 0.0512, 0.5664),
+        radius: 0.04,
+    };
     let d = ControllerConfig::default();
     let tasks = (case == "pose").then(|| {
         vec![
