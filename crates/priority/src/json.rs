@@ -57,8 +57,44 @@ struct TaskFile {
     #[serde(default)]
     name: Option<String>,
     #[serde(rename = "A")]
-    a: Vec<Vec<f64>>,
-    b: Vec<f64>,
+    a: Bounded<Bounded<f64, MAX_JOINTS>, MAX_ROWS>,
+    b: Bounded<f64, MAX_ROWS>,
+}
+
+/// A list refused at its first entry past `MAX`, while it is parsed: a task of twenty million
+/// empty rows takes no memory before it is refused.
+struct Bounded<T, const MAX: usize>(Vec<T>);
+
+impl<T, const MAX: usize> std::ops::Deref for Bounded<T, MAX> {
+    type Target = Vec<T>;
+    fn deref(&self) -> &Vec<T> {
+        &self.0
+    }
+}
+
+impl<'de, T: Deserialize<'de>, const MAX: usize> Deserialize<'de> for Bounded<T, MAX> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct List<T, const MAX: usize>(std::marker::PhantomData<T>);
+        impl<'de, T: Deserialize<'de>, const MAX: usize> Visitor<'de> for List<T, MAX> {
+            type Value = Bounded<T, MAX>;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                write!(f, "a list of at most {MAX} entries")
+            }
+            fn visit_seq<S: SeqAccess<'de>>(self, mut seq: S) -> Result<Self::Value, S::Error> {
+                let mut list = Vec::new();
+                while let Some(x) = seq.next_element::<T>()? {
+                    if list.len() == MAX {
+                        return Err(de::Error::custom(format!(
+                            "a list of more than {MAX} entries, the limit"
+                        )));
+                    }
+                    list.push(x);
+                }
+                Ok(Bounded(list))
+            }
+        }
+        d.deserialize_seq(List(std::marker::PhantomData))
+    }
 }
 
 fn joints<'de, D: Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
@@ -202,7 +238,39 @@ mod tests {
         );
         let e = parse_stack_json(&text).err().unwrap();
         assert!(
-            matches!(&e, StackJsonError::Json { line: 2, message, .. } if message.contains("1025 rows")),
+            matches!(&e, StackJsonError::Json { line: 2, message, .. } if message.contains("more than 1024 entries")),
+            "{e}"
+        );
+        // Two tasks under the limit each, over it together.
+        let rows = vec![row.as_str(); 600].join(",");
+        let b = vec!["0"; 600].join(",");
+        let task = format!("{{\"A\": [{rows}], \"b\": [{b}]}}");
+        let text = format!("{{\"n\": 7,\n \"tasks\": [{task},\n{task}]}}");
+        let e = parse_stack_json(&text).err().unwrap();
+        assert!(
+            matches!(&e, StackJsonError::Json { line: 3, message, .. } if message.contains("1200 rows")),
+            "{e}"
+        );
+    }
+
+    /// A task of many empty rows, or a row of many entries, is refused at the first entry
+    /// past the limit while it is parsed (twenty million empty rows used to be read whole
+    /// first: 557 MB and 5 s), where that entry is.
+    #[test]
+    fn a_list_past_its_limit_is_refused_while_it_is_read() {
+        let rows = vec!["[]"; 20_000].join(",\n");
+        let text = format!("{{\"n\": 7, \"tasks\": [{{\"A\": [\n{rows}], \"b\": []}}]}}");
+        let e = parse_stack_json(&text).err().unwrap();
+        assert!(
+            // Row k is on line k + 1: the parser stops just after the 1,025th.
+            matches!(&e, StackJsonError::Json { line: 1026..=1027, message, .. } if message.contains("more than 1024 entries")),
+            "{e}"
+        );
+        let row = vec!["1"; MAX_JOINTS + 5].join(",");
+        let text = format!("{{\"n\": 7, \"tasks\": [{{\"A\": [[{row}]], \"b\": [0]}}]}}");
+        let e = parse_stack_json(&text).err().unwrap();
+        assert!(
+            matches!(&e, StackJsonError::Json { message, .. } if message.contains("more than 1024 entries")),
             "{e}"
         );
     }
