@@ -85,7 +85,7 @@ impl<'de, T: Deserialize<'de>, const MAX: usize> Deserialize<'de> for Bounded<T,
                 while let Some(x) = seq.next_element::<T>()? {
                     if list.len() == MAX {
                         return Err(de::Error::custom(format!(
-                            "a list of more than {MAX} entries, the limit"
+                            "a list of more than {MAX} entries, over the limit of {MAX}"
                         )));
                     }
                     list.push(x);
