@@ -44,18 +44,10 @@ pub(crate) fn solve(
         _ => qr::<0>(stack, cut, ws),
     }
     eliminate(stack, damping, cut, ws, sol);
-    let n = stack.n();
-    let m = stack.rows();
+    let (n, m) = (stack.n(), stack.rows());
     // x = Q E^T b
-    let x = sol.x.as_mut_slice();
-    x.fill(0.0);
-    for (&wi, qi) in ws.w[..m].iter().zip(ws.q.chunks_exact(n)) {
-        if wi != 0.0 {
-            for (xc, qc) in x.iter_mut().zip(qi) {
-                *xc += wi * qc;
-            }
-        }
-    }
+    let (_, b) = stack.raw();
+    resolve(ws, &sol.starts, n, &b[..m], m, sol.x.as_mut_slice());
     // F = G^T
     let mr = ws.mr;
     for (c, f_col) in sol
@@ -71,11 +63,11 @@ pub(crate) fn solve(
     }
 }
 
-/// `x` of the factorization of the last [`solve`] for another right-hand side `b` of its
-/// first `rows` rows (a whole number of tasks): `w = E^T b` replayed from the kept blocks
-/// `G_ik` and pivots `P_k`, then `x = Q w`. The Gram–Schmidt and the elimination of a stack's
-/// first tasks do not depend on the later ones, so this is the solution of those tasks alone
-/// with targets `b`, in the arithmetic of [`solve`].
+/// `x` of the last factorization for the right-hand side `b` of its first `rows` rows (a
+/// whole number of tasks): `w = E^T b`, `w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i)`, from the
+/// blocks [`eliminate`] kept, then `x = Q w`. [`solve`] calls it with the stack's own b. The
+/// Gram–Schmidt and the elimination of a stack's first tasks do not depend on the later ones,
+/// so with fewer rows this is the solution of those tasks alone with targets `b`.
 pub(crate) fn resolve(
     ws: &mut Workspace,
     starts: &[usize],
@@ -181,23 +173,21 @@ fn qr<const N: usize>(stack: &Stack, cut: f64, ws: &mut Workspace) {
 
 /// Block Gauss–Jordan on R (§1.3), in place in `ws.g`: for each task k in order, block row k times the damped
 /// pseudo-inverse `P_k` of its pivot `R_kk`, then the blocks above the pivot eliminated with
-/// it. Accumulates `w = E^T b`: `w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i)`, with `G_ik` as it
-/// stands before step k.
+/// it. Keeps what `w = E^T b` needs ([`resolve`]): each `G_ik` as it stands before step k, and
+/// each pivot's `P_k` (or `R_kk`, where it is inverted by triangular solves).
 fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol: &mut Solution) {
     let m = stack.rows();
     let mr = ws.mr;
-    let (_, b) = stack.raw();
     for k in 0..stack.len() {
         let rows = stack.task_rows(k);
         let (s, mk) = (rows.start, rows.len());
         let (rank, known) = pivot_pinv(ws, s, mk, damping, cut, &mut sol.sigma);
         push_state(sol, rank, mk, known);
 
-        // w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i); G_ik and P_k kept for `resolve`.
+        // G_ik and P_k kept: `resolve` forms w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i).
         for j in 0..mk {
-            let col = &ws.g[(s + j) * mr..(s + j) * mr + s];
-            ws.above[(s + j) * mr..(s + j) * mr + s].copy_from_slice(col);
-            ws.t1[j] = b[s + j] - dot(col, &b[..s]);
+            let col = (s + j) * mr..(s + j) * mr + s;
+            ws.above[col.clone()].copy_from_slice(&ws.g[col]);
         }
         let triangular = mk > 1 && !known;
         ws.triangular[s] = triangular;
@@ -208,17 +198,6 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
             }
         } else {
             ws.pivots[s * mr..s * mr + mk * mk].copy_from_slice(&ws.pk[..mk * mk]);
-        }
-        if triangular {
-            // R_kk^T w_k = t: forward substitution, R_kk^T lower triangular.
-            for a in 0..mk {
-                let ra = &ws.g[(s + a) * mr + s..(s + a) * mr + s + a + 1];
-                ws.w[s + a] = (ws.t1[a] - dot(&ra[..a], &ws.w[s..s + a])) / ra[a];
-            }
-        } else {
-            for a in 0..mk {
-                ws.w[s + a] = dot(&ws.pk[a * mk..(a + 1) * mk], &ws.t1[..mk]);
-            }
         }
 
         // Block row k <- P_k (block row k), columns s..m (the rest is zero).
