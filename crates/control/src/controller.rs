@@ -19,7 +19,7 @@ use crate::tasks::{
 use crate::trajectory::{Target, Trajectory};
 use kinematics::{Chain, FrameId, KinematicsData, forward_kinematics};
 use nalgebra::{DMatrix, DVector, Point3, Vector3};
-use priority::{RowProjection, SnsSolver, Stack};
+use priority::{SnsSolver, Stack};
 use std::ops::Range;
 
 /// Index of the end-effector and elevation tasks in the report's stack ([`report_stack`]);
@@ -57,12 +57,11 @@ pub struct Controller {
     qddot_previous: Vec<f64>,
     /// `posture_gain`'s joint-centering task, sent as the bounded solve's rest.
     centring: Option<PostureTask>,
-    /// The joint-centring rates of the tick; then the part of the command's change below the
-    /// top task.
+    /// The joint-centring rates of the tick.
     rest: Vec<f64>,
-    /// The projection onto the top task's rows, for the acceleration limits, and its result.
-    top: RowProjection,
-    d_top: Vec<f64>,
+    /// Where the bounded solve scales from when there are acceleration or jerk limits
+    /// ([`PULL_RATE`]).
+    from: Vec<f64>,
     ticks: u64,
     stack: Stack,
     /// The box-bounded solve (SNS) of the stack, and of the old order during a transition.
@@ -78,6 +77,23 @@ pub struct Controller {
 /// end-effector error on-path always / on-danger, contacts): 1e-6: 0.85 / 0.40 m, 7; 1e-2:
 /// 0.13 / 0.27 m, 5; 0.1: 0.12 / 0.11 m, 0 (the report's 0.11 m push-off), recovering to 0.2 mm.
 const SATURATION_RTOL: f64 = 0.1;
+
+/// With acceleration (or jerk) limits the bounded solve ([`SnsSolver::solve_from`]) starts from
+/// `f = u_{t-1} + c dt (x_u - u_{t-1})` clamped into the tick's box, with `u_{t-1}` the
+/// last command, `x_u` the last tick's unbounded solution and `c` this rate (1/s); at the first
+/// tick `f = 0`. Each level sends the smallest change of `f` its tasks need, and a task that
+/// does not fit is scaled from the rate `f` gives it, `A_k f + s (b_k - A_k f)` (direction of the
+/// change kept; from rest, `s b_k`), which the box allows at `s = 0`. With `c = 0` (scale from
+/// the last command, `s = 0` keeps a task's rate) every motion no task asks for is kept:
+/// self-motion built up until joints rode their velocity and position limits (last session's
+/// chaotic seed runs; far scene: q5 at its 3.56 rad/s limit and on to -2.95 rad). Measured on
+/// the six seed runs with and without the LWR4 jerk limits (README, "Commands a real arm can
+/// follow"): c from 5 to 25 /s left contacts on-path under the always policy (its lower tasks
+/// dropped and restored tick by tick); 30 to 300 /s none, but at 60, 100 and 300 the Rapier
+/// run of near or cluttered-3 strayed 0.04–0.14 rad from the exact one for a while (a
+/// saturation decided the other way); `c dt = 1` (f = the box's point nearest `x_u`) had the
+/// Panda scene's end-effector 22 mm off its path.
+const PULL_RATE: f64 = 200.0;
 
 /// A blend from the solution of the old stack order to the new one after a reordering:
 /// `x = (1 - w) x_old + w x_new`, `w = 3 s^2 - 2 s^3` with `s` the time since the change over
@@ -487,8 +503,7 @@ impl Controller {
             centring: (config.posture_gain > 0.0)
                 .then(|| PostureTask::centering("posture_gain", &chain, config.posture_gain)),
             rest: vec![0.0; n],
-            top: RowProjection::new(n, max_rows),
-            d_top: vec![0.0; n],
+            from: vec![0.0; n],
             ticks: 0,
             stack: Stack::new(n, max_rows, n_tasks),
             sns: SnsSolver::new(n, max_rows, n_tasks).with_tolerance(SATURATION_RTOL),
@@ -683,7 +698,9 @@ impl Controller {
         self.bounds.reset();
         self.position_limits.constrain(&ctx, &mut self.bounds);
         self.velocity_limits.constrain(&ctx, &mut self.bounds);
-        self.motion_limits.refine(&ctx, &mut self.bounds);
+        // Braking-aware position and jerk-aware velocity bounds, then the acceleration (and
+        // jerk) band around the previous command: the box the SNS solves in.
+        self.motion_limits.constrain(&ctx, &mut self.bounds);
         // Lowest priority, inside the bounded solve: joint centring (docs/ARCHITECTURE.md, D6: the seed
         // circle's minimum-norm rates drive joints into their limits and into line).
         let rest = self.centring.as_mut().map(|c| {
@@ -694,6 +711,17 @@ impl Controller {
         self.sns_old.set_rest(rest);
         let (lo, hi) = (&self.bounds.lower, &self.bounds.upper);
         let (kind, damping) = (self.config.solver, &self.config.damping);
+        // Scaled from near the previous command where there are bands, from rest otherwise.
+        let from = if self.motion_limits.is_active() {
+            let pull = (PULL_RATE * self.config.dt).min(1.0);
+            let last = rec.qdot_cmd.iter().zip(rec.qdot_solver.iter());
+            for (j, (f, (u, x_u))) in self.from.iter_mut().zip(last).enumerate() {
+                *f = (u + pull * (x_u - u)).clamp(lo[j], hi[j]);
+            }
+            Some(self.from.as_slice())
+        } else {
+            None
+        };
 
         // The old order first, so the new order's solve is the last (its F is recorded).
         let tr = &mut self.transition;
@@ -716,11 +744,11 @@ impl Controller {
                 n,
             )?;
             self.sns_old
-                .solve_from(kind, &tr.stack, damping, lo, hi, None)?;
+                .solve_from(kind, &tr.stack, damping, lo, hi, from)?;
         }
         let r = self
             .sns
-            .solve_from(kind, &self.stack, damping, lo, hi, None)?;
+            .solve_from(kind, &self.stack, damping, lo, hi, from)?;
         rec.qdot_solver
             .as_mut_slice()
             .copy_from_slice(r.unbounded());
@@ -742,8 +770,9 @@ impl Controller {
             }
         }
         rec.transition = weight.unwrap_or(1.0);
-        self.limit_acceleration(q)?;
-        let (rec, tr) = (&mut self.record, &mut self.transition);
+        // The bands are part of the box and the box is convex, so the blend of two solutions
+        // in it keeps every limit: nothing is scaled after the solve.
+        rec.acceleration_scale = 1.0;
 
         let dt = self.config.dt;
         for (j, ((cmd, a), &x)) in rec
@@ -766,68 +795,6 @@ impl Controller {
         let scale = self.velocity_limits.scale(&tr.x_new);
         rec.velocity_scale = scale;
         rec.status = StepStatus::new(rec.position_limited.iter().any(|&b| b), scale < 1.0);
-        Ok(())
-    }
-
-    /// The acceleration (and jerk) limits on the change `d = x - u_{t-1}` of the command, the
-    /// top task first: `d_top` is the least change giving the stack's top task the same rate
-    /// (`A_1^+ A_1 d`, the projection onto its rows), scaled into the bands first, then the
-    /// rest of `d` ([`MotionLimits::limit_change`] each), so the top task keeps its rate where
-    /// the band allows and the lower tasks lag. The result is kept inside the tick's box where the band
-    /// meets it.
-    fn limit_acceleration(&mut self, q: &[f64]) -> Result<(), ControlError> {
-        let n = q.len();
-        let rec = &mut self.record;
-        let x = &mut self.transition.x_new;
-        let prev = rec.qdot_cmd.as_slice();
-        let ctx = LimitContext {
-            q,
-            qdot_previous: prev,
-            qddot_previous: &self.qddot_previous,
-            dt: self.config.dt,
-        };
-        let Some(&top) = rec.order.first() else {
-            return Ok(());
-        };
-        if !self.motion_limits.is_active() {
-            rec.acceleration_scale = 1.0;
-            return Ok(());
-        }
-        // d_top = A_1^+ A_1 d: the rest of the change reuses `rest`.
-        for (r, (x, p)) in self.rest.iter_mut().zip(x.iter().zip(prev)) {
-            *r = x - p;
-        }
-        let rows = self.rows[top].clone();
-        self.top.project(
-            &self.rows_a[rows.start * n..rows.end * n],
-            &self.rest,
-            &mut self.d_top,
-        )?;
-        let d_top = &self.d_top;
-        // rest = x - (prev + d_top); first prev + d_top into the bands, then the rest.
-        for (j, r) in self.rest.iter_mut().enumerate() {
-            *r = x[j] - prev[j] - d_top[j];
-            x[j] = prev[j] + d_top[j];
-        }
-        let s_top = self.motion_limits.limit_change(&ctx, x);
-        let mut s_rest = 1.0;
-        if self.rest.iter().any(|r| *r != 0.0) {
-            // The rest from where the top task's change got to, into the same bands.
-            for (j, r) in self.rest.iter_mut().enumerate() {
-                let target = x[j] + *r;
-                *r = x[j];
-                x[j] = target;
-            }
-            s_rest = self.motion_limits.limit_change_from(&ctx, &self.rest, x);
-        }
-        for (j, v) in x.iter_mut().enumerate() {
-            let (lo, hi) = self.motion_limits.band(&ctx, j);
-            let (lo, hi) = (lo.max(self.bounds.lower[j]), hi.min(self.bounds.upper[j]));
-            if lo <= hi {
-                *v = v.clamp(lo, hi);
-            }
-        }
-        rec.acceleration_scale = s_top.min(s_rest);
         Ok(())
     }
 

@@ -236,39 +236,6 @@ impl MotionLimits {
             prev + l.acceleration.min(a_prev + jh) * h,
         )
     }
-
-    /// The command `x` brought inside the bands: its change from the previous command scaled
-    /// down as a whole, `u = u_{t-1} + sigma (x - u_{t-1})`, with the largest `sigma <= 1` that
-    /// keeps every joint in its acceleration band (direction of the change kept), then each
-    /// joint clamped into its band (only a jerk band, which need not hold `u_{t-1}`, can still
-    /// need that). Returns sigma. `x` and `u_{t-1}` inside the position and velocity box give a
-    /// `u` inside it (a convex combination) up to the clamp.
-    pub fn limit_change(&self, ctx: &LimitContext<'_>, x: &mut [f64]) -> f64 {
-        self.limit_change_from(ctx, ctx.qdot_previous, x)
-    }
-
-    /// As [`MotionLimits::limit_change`], the change counted from `start` (inside the bands)
-    /// instead of the previous command: `u = start + sigma (x - start)`.
-    pub fn limit_change_from(&self, ctx: &LimitContext<'_>, start: &[f64], x: &mut [f64]) -> f64 {
-        let mut sigma = 1.0_f64;
-        for (j, &v) in x.iter().enumerate() {
-            let (lo, hi) = self.band(ctx, j);
-            let prev = start[j];
-            let d = v - prev;
-            if d > 0.0 && v > hi && hi >= prev {
-                sigma = sigma.min((hi - prev) / d);
-            } else if d < 0.0 && v < lo && lo <= prev {
-                sigma = sigma.min((lo - prev) / d);
-            }
-        }
-        for (j, v) in x.iter_mut().enumerate() {
-            let (lo, hi) = self.band(ctx, j);
-            let prev = start[j];
-            let u = prev + sigma * (*v - prev);
-            *v = if lo <= hi { u.clamp(lo, hi) } else { u };
-        }
-        sigma
-    }
 }
 
 /// Relative tolerance of [`StreamCheck`]: a value within `limit (1 + 1e-9)` is accepted

@@ -95,8 +95,9 @@ pub struct TickRecord {
     pub position_limited: Vec<bool>,
     /// Per joint: held at an edge of the tick's box of admissible rates by the bounded solve.
     pub saturated: Vec<bool>,
-    /// Factor (<= 1) by which the change of the command from the last tick was scaled down to
-    /// meet the acceleration limits.
+    /// Factor (<= 1) by which the change of the command was scaled after the solve to meet the
+    /// acceleration limits: always 1, the acceleration and jerk bands are part of the box the
+    /// stack is solved in (what they cost shows in the task scales). Kept for the log.
     pub acceleration_scale: f64,
     /// Progress of the blend after a reordering (0 at the change, 1 when done or none runs).
     pub transition: f64,

@@ -15,7 +15,7 @@ static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Both policies and both solvers, with and without `posture_gain`'s joint centring, an
 /// obstacle beside the elbow that brings tasks in and out, and a target that drives joints into
-/// their limits: 3,000 ticks, zero allocations.
+/// their limits: 9,000 ticks (the lap), zero allocations.
 #[test]
 fn a_tick_allocates_nothing() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -44,7 +44,7 @@ fn a_tick_allocates_nothing() {
         let mut order_changes = 0;
         let mut statuses = [0usize; 2];
         let count = allocations_in(|| {
-            for k in 0..3000 {
+            for k in 0..9000 {
                 let r = c.step(k as f64 * dt, &q, &ball).unwrap();
                 order_changes += usize::from(r.order_changed);
                 let limited = r.position_limited.iter().any(|&l| l);
@@ -65,7 +65,10 @@ fn a_tick_allocates_nothing() {
             "the run should have nominal and position-limited ticks: {statuses:?}"
         );
         if policy == Policy::OnDanger {
-            assert!(order_changes > 0, "the run should insert and remove tasks");
+            assert!(
+                order_changes > 0,
+                "{solver:?} posture_gain {posture_gain}: the run should insert and remove tasks"
+            );
         }
     }
 }

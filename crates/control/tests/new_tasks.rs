@@ -4,7 +4,8 @@ mod common;
 
 use common::{Q0, Spheres, closed_loop, lwr4, seed_circle};
 use control::{
-    Controller, ControllerConfig, OrientationTarget, Policy, TaskSpec, TaskTarget, Trajectory,
+    Controller, ControllerConfig, LimitsSpec, OrientationTarget, Policy, TaskSpec, TaskTarget,
+    Trajectory,
 };
 use nalgebra::{Point3, Vector3};
 
@@ -78,7 +79,10 @@ fn pose_task_holds_the_flange_orientation_on_the_circle() {
     );
 }
 
-/// The report's stack as a declared one, with a posture task at the lowest priority if asked.
+/// The report's stack as a declared one, with a posture task at the lowest priority if asked;
+/// no acceleration limits. (With them the bounded solve works on the change of the command
+/// wherever a band binds, `SnsSolver::solve_from`, whose damped solution is not the unbounded
+/// one even with nothing saturated: the two runs would differ by history, not by the posture.)
 fn report_with_posture(posture: bool) -> ControllerConfig {
     let mut specs = vec![
         TaskSpec::Position {
@@ -105,6 +109,7 @@ fn report_with_posture(posture: bool) -> ControllerConfig {
     ControllerConfig {
         tasks: Some(specs),
         policy: Policy::Always,
+        limits: LimitsSpec::none(),
         ..ControllerConfig::default()
     }
 }
