@@ -119,6 +119,8 @@ impl Shard {
     /// `SLURM_ARRAY_TASK_MIN`, default 0) of `SLURM_ARRAY_TASK_COUNT`, or a Kubernetes Indexed
     /// Job's `JOB_COMPLETION_INDEX` of `TPM_SHARD_COUNT` (the job file sets it to its
     /// `completions`).
+    /// A stepped array (`--array=0-18:2`) counts in `SLURM_ARRAY_TASK_STEP`; an array that is
+    /// not one range (`--array=1,3,8`) is refused in every task, since its IDs give no shard.
     pub fn from_env(var: &dyn Fn(&str) -> Option<String>) -> Result<Shard, String> {
         let number = |name: &str| -> Result<Option<u64>, String> {
             match var(name) {
@@ -131,13 +133,11 @@ impl Shard {
             }
         };
         let (index, count, names) = if let Some(id) = number("SLURM_ARRAY_TASK_ID")? {
-            let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
             let count = number("SLURM_ARRAY_TASK_COUNT")?.ok_or(
                 "--shard auto: SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not",
             )?;
             (
-                id.checked_sub(min)
-                    .ok_or("--shard auto: SLURM_ARRAY_TASK_ID < SLURM_ARRAY_TASK_MIN")?,
+                slurm_array_index(id, count, &number)?,
                 count,
                 "SLURM_ARRAY_TASK_ID/SLURM_ARRAY_TASK_COUNT",
             )
@@ -161,6 +161,43 @@ impl Shard {
     pub fn contains(&self, scene: u64) -> bool {
         scene % self.count == self.index
     }
+}
+
+/// Task `id` of a Slurm array of `count` tasks as a shard index: `(id - MIN) / STEP`, when the
+/// array's IDs are the range `MIN, MIN + STEP, ..., MAX` with `MAX = MIN + (count - 1) STEP`.
+fn slurm_array_index(
+    id: u64,
+    count: u64,
+    number: &dyn Fn(&str) -> Result<Option<u64>, String>,
+) -> Result<u64, String> {
+    let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+    let step = number("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1);
+    let max = number("SLURM_ARRAY_TASK_MAX")?;
+    let range = count
+        .checked_sub(1)
+        .and_then(|n| n.checked_mul(step))
+        .and_then(|span| span.checked_add(min));
+    if let Some(max) = max {
+        if count > 0 && range != Some(max) {
+            return Err(format!(
+                "--shard auto: the array's task IDs are not one range MIN-MAX[:STEP] \
+                 (SLURM_ARRAY_TASK_MIN = {min}, SLURM_ARRAY_TASK_MAX = {max}, \
+                 SLURM_ARRAY_TASK_STEP = {step}, SLURM_ARRAY_TASK_COUNT = {count}): \
+                 submit with --array=0-{}",
+                count - 1
+            ));
+        }
+    }
+    let offset = id
+        .checked_sub(min)
+        .ok_or("--shard auto: SLURM_ARRAY_TASK_ID < SLURM_ARRAY_TASK_MIN")?;
+    if offset % step != 0 {
+        return Err(format!(
+            "--shard auto: SLURM_ARRAY_TASK_ID = {id} is not SLURM_ARRAY_TASK_MIN = {min} plus a \
+             multiple of SLURM_ARRAY_TASK_STEP = {step}"
+        ));
+    }
+    Ok(offset / step)
 }
 
 /// What `tpm sweep` was asked for.
@@ -724,6 +761,29 @@ mod tests {
                 count: 10
             })
         );
+        // --array=0-4:2, as Slurm 22.05 sets it for task 4: the third task, shard 2.
+        let stepped = [
+            ("SLURM_ARRAY_TASK_ID", "4"),
+            ("SLURM_ARRAY_TASK_MIN", "0"),
+            ("SLURM_ARRAY_TASK_MAX", "4"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ];
+        assert_eq!(
+            Shard::from_env(&env(&stepped)),
+            Ok(Shard { index: 2, count: 3 })
+        );
+        // --array=1,3,8 (Slurm: MIN 1, MAX 8, STEP 1, COUNT 3): refused even in task 3, whose
+        // ID alone would look like shard 2.
+        let list = [
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_MAX", "8"),
+            ("SLURM_ARRAY_TASK_STEP", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ];
+        let err = Shard::from_env(&env(&list)).unwrap_err();
+        assert!(err.contains("not one range"), "{err}");
         let k8s = [("JOB_COMPLETION_INDEX", "2"), ("TPM_SHARD_COUNT", "4")];
         assert_eq!(
             Shard::from_env(&env(&k8s)),
