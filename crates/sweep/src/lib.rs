@@ -177,16 +177,14 @@ fn slurm_array_index(
         .checked_sub(1)
         .and_then(|n| n.checked_mul(step))
         .and_then(|span| span.checked_add(min));
-    if let Some(max) = max {
-        if count > 0 && range != Some(max) {
-            return Err(format!(
-                "--shard auto: the array's task IDs are not one range MIN-MAX[:STEP] \
-                 (SLURM_ARRAY_TASK_MIN = {min}, SLURM_ARRAY_TASK_MAX = {max}, \
-                 SLURM_ARRAY_TASK_STEP = {step}, SLURM_ARRAY_TASK_COUNT = {count}): \
-                 submit with --array=0-{}",
-                count - 1
-            ));
-        }
+    if let Some(max) = max.filter(|&max| count > 0 && range != Some(max)) {
+        return Err(format!(
+            "--shard auto: the array's task IDs are not one range MIN-MAX[:STEP] \
+             (SLURM_ARRAY_TASK_MIN = {min}, SLURM_ARRAY_TASK_MAX = {max}, \
+             SLURM_ARRAY_TASK_STEP = {step}, SLURM_ARRAY_TASK_COUNT = {count}): \
+             submit with --array=0-{}",
+            count - 1
+        ));
     }
     let offset = id
         .checked_sub(min)
