@@ -105,8 +105,12 @@ pub struct SnsSolver {
     rtol: f64,
     /// The levels run on the stack of the unbounded solve ([`SnsSolution::unbounded`]).
     known_full: bool,
-    /// Where the accepted last level's solution came from, if from a solve of the full stack.
-    final_from: Option<Source>,
+    /// How many of the levels' first tasks `solver` holds the factorization of (0: none), with
+    /// the variables of `held_fixed` substituted and the tasks of `held_dropped` zeroed
+    /// ([`SnsSolver::holds`]).
+    held: usize,
+    held_fixed: Vec<bool>,
+    held_dropped: Vec<bool>,
     /// The unbounded solve's solver: with TPM its factorization also gives every level that
     /// has nothing saturated, dropped or scaled ([`Solver::resolve`]).
     fast: Solver,
@@ -115,15 +119,6 @@ pub struct SnsSolver {
     /// A level's targets for `fast`, and the solution of [`SnsSolver::solve_first`].
     rhs: Vec<f64>,
     xs: Vec<f64>,
-}
-
-/// Which solver holds a level's solve.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Source {
-    /// The unbounded solve's factorization, with the level's targets.
-    Fast,
-    /// A solve of the level's stack.
-    Solver,
 }
 
 impl SnsSolver {
@@ -158,7 +153,9 @@ impl SnsSolver {
             full: Some(Stack::new(n, max_rows + n, max_tasks + 1)),
             rtol: RESIDUAL_RTOL,
             known_full: false,
-            final_from: None,
+            held: 0,
+            held_fixed: vec![false; n],
+            held_dropped: vec![false; max_tasks + 1],
             fast: Solver::new(n, max_rows + n, max_tasks + 1).with_residuals(false),
             last_is_fast: false,
             rhs: vec![0.0; max_rows + n],
@@ -351,15 +348,15 @@ impl SnsSolver {
         for j in 0..n {
             self.x_accepted[j] = 0.0_f64.clamp(lo[j], hi[j]);
         }
-        self.final_from = None;
+        self.held = 0;
         for k in 0..l {
             self.level(kind, stack, damping, lo, hi, k)?;
         }
-        self.last_is_fast = self.final_from == Some(Source::Fast);
-        if self.final_from.is_none() {
-            self.build(stack, l, None);
-            self.solver.solve(kind, &self.work, damping)?;
-            self.sol.solves += 1;
+        // F and the task states do not depend on the targets: a factorization of the final
+        // saturations and drops is the final solve.
+        self.last_is_fast = self.fast_holds(l);
+        if !self.last_is_fast && !self.holds(l) {
+            self.factorize(kind, stack, damping, l, None)?;
         }
         Ok(())
     }
@@ -390,15 +387,13 @@ impl SnsSolver {
             && k + 1 == stack.len()
             && (0..k).all(|i| !self.dropped[i] && self.sol.scales[i] == 1.0);
         let mut reachable: Option<f64> = None;
-        // Which solver holds x_full's solve (none for a reused unbounded solution).
-        let mut held = None;
         let mut first = true;
         loop {
             // x_full: tasks 0..=k at their targets.
             if std::mem::take(&mut first) && unbounded {
                 self.x_full.copy_from_slice(&self.sol.unbounded);
             } else {
-                held = Some(self.solve_first(kind, stack, damping, k + 1, None, false)?);
+                self.solve_first(kind, stack, damping, k + 1, None, false)?;
                 for j in 0..n {
                     self.x_full[j] = self.fixed[j].unwrap_or(self.xs[j]);
                 }
@@ -414,7 +409,6 @@ impl SnsSolver {
                         + match reachable {
                             Some(r) => r,
                             None => {
-                                held = None;
                                 let r = self.reachable(kind, stack, damping, k)?;
                                 *reachable.insert(r)
                             }
@@ -432,10 +426,6 @@ impl SnsSolver {
                 self.sol.scales[k] = 1.0;
                 self.x_accepted.copy_from_slice(&self.x_full);
                 self.reference[k] = rk;
-                // At the last level, this solve is the final one.
-                if k + 1 == stack.len() {
-                    self.final_from = held;
-                }
                 return Ok(());
             }
             // x_a: task k held at zero; x(s) = x_a + s (x_full - x_a).
@@ -523,9 +513,12 @@ impl SnsSolver {
     }
 
     /// `xs` = the solution of [`SnsSolver::build`]'s stack of the first `len` tasks (with no
-    /// variable saturated if `unsaturated`). With TPM, and nothing saturated, dropped or scaled
-    /// among them, from the unbounded solve's factorization with the level's targets (a
-    /// fraction of a solve); otherwise solved.
+    /// variable saturated if `unsaturated`). With TPM from a factorization of the whole stack
+    /// with the same saturations and drops and the level's targets ([`Solver::resolve`]: the
+    /// Gram–Schmidt and the elimination of a stack's first tasks do not depend on the later
+    /// ones; scales and substituted values change only the targets): the unbounded solve's
+    /// while nothing is saturated or dropped, else `solver`'s, factorized when they change.
+    /// Otherwise solved.
     fn solve_first(
         &mut self,
         kind: SolverKind,
@@ -534,37 +527,130 @@ impl SnsSolver {
         len: usize,
         zero: Option<usize>,
         unsaturated: bool,
-    ) -> Result<Source, PriorityError> {
-        let plain = (0..len).all(|i| !self.dropped[i] && self.sol.scales[i] == 1.0);
-        if kind == SolverKind::Tpm
-            && self.known_full
-            && plain
-            && (unsaturated || self.fixed.iter().all(Option::is_none))
-        {
-            let rows = stack.task_rows(len - 1).end;
-            let (_, b) = stack.raw();
-            self.rhs[..rows].copy_from_slice(&b[..rows]);
-            if let Some(z) = zero {
-                self.rhs[stack.task_rows(z)]
-                    .iter_mut()
-                    .for_each(|v| *v *= 0.0);
-            }
-            let x = self.fast.resolve(&self.rhs[..rows], len);
-            self.xs.copy_from_slice(x);
-            return Ok(Source::Fast);
-        }
+    ) -> Result<(), PriorityError> {
         if unsaturated {
             self.saved_fixed.copy_from_slice(&self.fixed);
             self.fixed.fill(None);
         }
-        self.build(stack, len, zero);
+        let result = self.solve_first_as_fixed(kind, stack, damping, len, zero);
         if unsaturated {
             self.fixed.copy_from_slice(&self.saved_fixed);
         }
-        let x = self.solver.solve(kind, &self.work, damping)?.x();
+        result
+    }
+
+    /// [`SnsSolver::solve_first`] with the saturations of `fixed`.
+    fn solve_first_as_fixed(
+        &mut self,
+        kind: SolverKind,
+        stack: &Stack,
+        damping: &Damping,
+        len: usize,
+        zero: Option<usize>,
+    ) -> Result<(), PriorityError> {
+        if kind != SolverKind::Tpm {
+            self.factorize(kind, stack, damping, len, zero)?;
+            let x = self.solver.solution().x();
+            self.xs.copy_from_slice(x.as_slice());
+            return Ok(());
+        }
+        let fast = self.fast_holds(stack.len());
+        if !fast && !self.holds(len) {
+            self.factorize(kind, stack, damping, len, zero)?;
+            let x = self.solver.solution().x();
+            self.xs.copy_from_slice(x.as_slice());
+            return Ok(());
+        }
+        let rows = self.targets(stack, len, zero);
+        let solver = if fast {
+            &mut self.fast
+        } else {
+            &mut self.solver
+        };
+        let x = solver.resolve(&self.rhs[..rows], len);
+        self.xs.copy_from_slice(x);
+        Ok(())
+    }
+
+    /// Whether `fast` holds the factorization that [`SnsSolver::holds`] asks for: nothing
+    /// saturated and nothing dropped, on the unbounded solve's stack.
+    fn fast_holds(&self, l: usize) -> bool {
+        self.known_full
+            && !self.dropped[..l].iter().any(|&d| d)
+            && self.fixed.iter().all(Option::is_none)
+    }
+
+    /// Whether `solver` holds the factorization of (at least) the first `len` tasks with the
+    /// saturations of `fixed` and the drops of `dropped`.
+    fn holds(&self, len: usize) -> bool {
+        self.held >= len
+            && self.held_dropped[..len] == self.dropped[..len]
+            && self
+                .held_fixed
+                .iter()
+                .zip(&self.fixed)
+                .all(|(&h, f)| h == f.is_some())
+    }
+
+    /// Records `fixed` and `dropped` as what `solver` holds for the first `len` tasks; `len`.
+    fn note_held(&mut self, len: usize) -> usize {
+        for (h, f) in self.held_fixed.iter_mut().zip(&self.fixed) {
+            *h = f.is_some();
+        }
+        self.held_dropped[..len].copy_from_slice(&self.dropped[..len]);
+        len
+    }
+
+    /// `solver` solves [`SnsSolver::build`]'s stack (its factorization: the first `len` tasks
+    /// with the saturations of `fixed` and the drops).
+    fn factorize(
+        &mut self,
+        kind: SolverKind,
+        stack: &Stack,
+        damping: &Damping,
+        len: usize,
+        zero: Option<usize>,
+    ) -> Result<(), PriorityError> {
+        self.build(stack, len, zero);
+        self.solver.solve(kind, &self.work, damping)?;
         self.sol.solves += 1;
-        self.xs.copy_from_slice(x.as_slice());
-        Ok(Source::Solver)
+        self.held = self.note_held(len);
+        Ok(())
+    }
+
+    /// `rhs` = the targets of [`SnsSolver::build`]'s stack of the first `len` tasks (the same
+    /// arithmetic in the same order); returns their rows.
+    fn targets(&mut self, stack: &Stack, len: usize, zero: Option<usize>) -> usize {
+        let rows = stack.task_rows(len - 1).end;
+        let (a, b) = stack.raw();
+        let ld = stack.max_rows();
+        let rhs = &mut self.rhs[..rows];
+        rhs.copy_from_slice(&b[..rows]);
+        for i in 0..len {
+            let r = stack.task_rows(i);
+            if self.dropped[i] {
+                rhs[r].fill(0.0);
+            } else if Some(i) == zero {
+                rhs[r].iter_mut().for_each(|v| *v *= 0.0);
+            } else if i < self.sol.scales.len() && self.sol.scales[i] != 1.0 {
+                let s = self.sol.scales[i];
+                rhs[r].iter_mut().for_each(|v| *v *= s);
+            }
+        }
+        for (j, f) in self.fixed.iter().enumerate() {
+            if let Some(v) = *f {
+                for i in (0..len).filter(|&i| !self.dropped[i]) {
+                    let r = stack.task_rows(i);
+                    for (bi, aij) in rhs[r.clone()]
+                        .iter_mut()
+                        .zip(&a[j * ld + r.start..j * ld + r.end])
+                    {
+                        *bi -= *aij * v;
+                    }
+                }
+            }
+        }
+        rows
     }
 
     /// `work` = the first `len` tasks of `stack` with the accepted scales, dropped tasks
@@ -683,6 +769,39 @@ mod tests {
             assert!((v - e).abs() < 1e-12, "{:?}", r.x());
         }
         assert_eq!(r.solves(), 4);
+    }
+
+    /// Two saturations in one level: after the first, the solve with the task held at zero
+    /// has the same saturations as the one before it, so it reuses that factorization (three
+    /// solves where each step used to take one: four); Siciliano–Slotine gives the same x.
+    #[test]
+    fn a_level_reuses_the_factorization_of_its_saturations() {
+        // x0 + x1 + x2 = 3 with x0 <= 0.5 and x1 <= 0.8: x0 first (it leaves at s = 0.5),
+        // then x1; x2 takes the rest.
+        let mut st = Stack::new(3, 3, 2);
+        st.push(dmatrix![1.0, 1.0, 1.0].as_view(), &[3.0]).unwrap();
+        let (lo, hi) = ([-INF; 3], [0.5, 0.8, INF]);
+        let r = solve(&st, &lo, &hi);
+        for (v, e) in r.x().iter().zip([0.5, 0.8, 1.7]) {
+            assert!((v - e).abs() < 1e-12, "{:?}", r.x());
+        }
+        assert_eq!(r.saturated(), &[true, true, false]);
+        assert_eq!(r.solves(), 3);
+        let mut ss = SnsSolver::new(3, 3, 2);
+        let x = ss
+            .solve(
+                SolverKind::SicilianoSlotine,
+                &st,
+                &Damping::none(),
+                &lo,
+                &hi,
+            )
+            .unwrap()
+            .x()
+            .to_vec();
+        for (a, b) in x.iter().zip(r.x()) {
+            assert!((a - b).abs() < 1e-12, "{x:?} against {:?}", r.x());
+        }
     }
 
     #[test]
