@@ -226,6 +226,19 @@ fn three_shards_merged_equal_one_run_byte_for_byte() {
     let rows = sweep::results::read_parquet(&merged.join("results.parquet")).unwrap();
     assert_eq!(rows.len(), 7 * 4);
     assert_eq!(std::fs::read_dir(merged.join("scenes")).unwrap().count(), 7);
+    // Each merged scene file is the unsharded run's, its rerun commands naming the merged copy
+    // (not the shard's file, which may not travel with the merged folder).
+    for i in 0..7 {
+        let file = format!("{i}.toml");
+        let read = |dir: &Path| std::fs::read_to_string(dir.join("scenes").join(&file)).unwrap();
+        let name = |dir: &Path| dir.join("scenes").join(&file).display().to_string();
+        assert_eq!(
+            read(&merged),
+            read(&whole).replace(&name(&whole), &name(&merged)),
+            "scenes/{file}"
+        );
+        assert!(read(&merged).contains(&format!("tpm run {} --policy", name(&merged))));
+    }
 
     // A shard missing, or given twice: refused, exit 2.
     let out = tpm(

@@ -680,9 +680,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError> {
     for dir in dirs {
         rows.extend(results::read_parquet(&dir.join("results.parquet"))?);
         timings.extend(results::read_timing(&dir.join("timing.csv"))?);
-        for sub in ["scenes", "logs"] {
-            copy_dir(&dir.join(sub), &out.join(sub))?;
-        }
+        copy_scenes(&dir.join("scenes"), &out.join("scenes"))?;
+        copy_dir(&dir.join("logs"), &out.join("logs"))?;
     }
     rows.sort_by_key(|r| (r.index, r.setting_index));
     let order: std::collections::HashMap<(i64, &str), (i64, i64)> = rows
@@ -706,6 +705,47 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError> {
         wall_seconds: started.elapsed().as_secs_f64(),
         summary,
     })
+}
+
+/// A shard's scene files, copied with their rerun commands naming the copy instead of the
+/// shard's file, so the merged folder stands alone.
+fn copy_scenes(from: &Path, to: &Path) -> Result<(), SweepError> {
+    let Ok(entries) = std::fs::read_dir(from) else {
+        return Ok(());
+    };
+    std::fs::create_dir_all(to).map_err(io_error(to))?;
+    for entry in entries {
+        let entry = entry.map_err(io_error(from))?;
+        let text = std::fs::read_to_string(entry.path()).map_err(io_error(&entry.path()))?;
+        let target = to.join(entry.file_name());
+        let name = Path::new("scenes").join(entry.file_name());
+        let text = rehome_rerun_commands(&text, &name.display().to_string(), &target);
+        std::fs::write(&target, text).map_err(io_error(&target))?;
+    }
+    Ok(())
+}
+
+/// In the header lines `#   <setting>: tpm run <path> <flags>`, the `<path>` that ends in
+/// `tail` (`scenes/<index>.toml`) becomes `target`; every other byte is kept.
+fn rehome_rerun_commands(text: &str, tail: &str, target: &Path) -> String {
+    text.split_inclusive('\n')
+        .map(|line| {
+            let Some((head, rest)) = line
+                .split_once(": tpm run ")
+                .filter(|_| line.starts_with('#'))
+            else {
+                return line.to_string();
+            };
+            match rest.find(tail) {
+                Some(at) => format!(
+                    "{head}: tpm run {}{}",
+                    target.display(),
+                    &rest[at + tail.len()..]
+                ),
+                None => line.to_string(),
+            }
+        })
+        .collect()
 }
 
 fn copy_dir(from: &Path, to: &Path) -> Result<(), SweepError> {
