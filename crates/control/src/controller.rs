@@ -59,8 +59,18 @@ pub struct Controller {
     centring: Option<PostureTask>,
     /// The joint-centring rates of the tick.
     rest: Vec<f64>,
-    /// Where the bounded solve scales from when there are acceleration or jerk limits
-    /// ([`PULL_RATE`]).
+    /// Where the bounded solve starts when there are acceleration or jerk limits
+    /// ([`SnsSolver::solve_from`]): `f = clamp(x_u)`, the point of the tick's box nearest the
+    /// last tick's unbounded solution `x_u` (rest at the first tick). Each level sends the
+    /// smallest change of `f` its tasks need, and a task that does not fit is scaled from the
+    /// rate `f` gives it, `A_k f + s (b_k - A_k f)` (the direction of the change kept; from rest,
+    /// `s b_k`), which the box allows at `s = 0`; what the tasks leave free stays at `f`
+    /// ([`SnsSolver::with_rest_to_zero`] off). Starting from the last command `u_{t-1}` instead
+    /// keeps every motion no task asks for, and with the damped pivots the command drifts
+    /// towards the undamped solution: self-motion built up until joints rode their velocity
+    /// and position limits (last session's chaotic seed runs; far scene: q5 at its 3.56 rad/s
+    /// limit and on to -2.95 rad). Bases between the two, `u_{t-1} + c dt (x_u - u_{t-1})`,
+    /// measured in the README ("Commands a real arm can follow").
     from: Vec<f64>,
     ticks: u64,
     stack: Stack,
@@ -77,24 +87,6 @@ pub struct Controller {
 /// end-effector error on-path always / on-danger, contacts): 1e-6: 0.85 / 0.40 m, 7; 1e-2:
 /// 0.13 / 0.27 m, 5; 0.1: 0.12 / 0.11 m, 0 (the report's 0.11 m push-off), recovering to 0.2 mm.
 const SATURATION_RTOL: f64 = 0.1;
-
-/// With acceleration (or jerk) limits the bounded solve ([`SnsSolver::solve_from`]) starts from
-/// `f = u_{t-1} + c dt (x_u - u_{t-1})` clamped into the tick's box, with `u_{t-1}` the
-/// last command, `x_u` the last tick's unbounded solution and `c` this rate (1/s); at the first
-/// tick `f = 0`. Each level sends the smallest change of `f` its tasks need, and a task that
-/// does not fit is scaled from the rate `f` gives it, `A_k f + s (b_k - A_k f)` (direction of the
-/// change kept; from rest, `s b_k`), which the box allows at `s = 0`. With `c = 0` (scale from
-/// the last command, `s = 0` keeps a task's rate) every motion no task asks for is kept:
-/// self-motion built up until joints rode their velocity and position limits (last session's
-/// chaotic seed runs; far scene: q5 at its 3.56 rad/s limit and on to -2.95 rad). Measured on
-/// the six seed runs with and without the LWR4 jerk limits, the Panda scene, the pose example
-/// and the Rapier-against-exact test (README, "Commands a real arm can follow"): c from 5 to
-/// 25 /s left contacts on-path under the always policy (its lower tasks dropped and restored
-/// tick by tick); from 30 to 300 /s the pose example's error was 1.8–4.3 mm (its pose task
-/// scaled to 0 for 30 ticks), and at 100 and 300 the Rapier run strayed 0.12–0.14 rad from the
-/// exact one; at `c dt = 1` (f = the box's point nearest `x_u`) the Panda was 22 mm off its
-/// path. This rate is the one that passed all of them; the outcome is sensitive to it.
-const PULL_RATE: f64 = 500.0;
 
 /// A blend from the solution of the old stack order to the new one after a reordering:
 /// `x = (1 - w) x_old + w x_new`, `w = 3 s^2 - 2 s^3` with `s` the time since the change over
@@ -507,8 +499,12 @@ impl Controller {
             from: vec![0.0; n],
             ticks: 0,
             stack: Stack::new(n, max_rows, n_tasks),
-            sns: SnsSolver::new(n, max_rows, n_tasks).with_tolerance(SATURATION_RTOL),
-            sns_old: SnsSolver::new(n, max_rows, n_tasks).with_tolerance(SATURATION_RTOL),
+            sns: SnsSolver::new(n, max_rows, n_tasks)
+                .with_tolerance(SATURATION_RTOL)
+                .with_rest_to_zero(false),
+            sns_old: SnsSolver::new(n, max_rows, n_tasks)
+                .with_tolerance(SATURATION_RTOL)
+                .with_rest_to_zero(false),
             transition: Transition {
                 from: Vec::with_capacity(n_tasks),
                 since: None,
@@ -712,12 +708,11 @@ impl Controller {
         self.sns_old.set_rest(rest);
         let (lo, hi) = (&self.bounds.lower, &self.bounds.upper);
         let (kind, damping) = (self.config.solver, &self.config.damping);
-        // Scaled from near the previous command where there are bands, from rest otherwise.
+        // Started from the box's point nearest the last unbounded solution where there are
+        // bands, from rest otherwise.
         let from = if self.motion_limits.is_active() {
-            let pull = (PULL_RATE * self.config.dt).min(1.0);
-            let last = rec.qdot_cmd.iter().zip(rec.qdot_solver.iter());
-            for (j, (f, (u, x_u))) in self.from.iter_mut().zip(last).enumerate() {
-                *f = (u + pull * (x_u - u)).clamp(lo[j], hi[j]);
+            for (j, (f, x_u)) in self.from.iter_mut().zip(rec.qdot_solver.iter()).enumerate() {
+                *f = x_u.clamp(lo[j], hi[j]);
             }
             Some(self.from.as_slice())
         } else {

@@ -101,6 +101,9 @@ pub struct SnsSolver {
     /// The rest task's target ([`SnsSolver::set_rest`]) and the stack with it appended.
     rest: Vec<f64>,
     rest_on: bool,
+    /// Whether [`SnsSolver::solve_from`]'s levels end with `x = 0` when there is no rest task
+    /// ([`SnsSolver::with_rest_to_zero`]).
+    rest_to_zero: bool,
     full: Option<Stack>,
     rtol: f64,
     /// The levels run on the stack of the unbounded solve ([`SnsSolution::unbounded`]).
@@ -150,6 +153,7 @@ impl SnsSolver {
             from: vec![0.0; n],
             rest: vec![0.0; n],
             rest_on: false,
+            rest_to_zero: true,
             full: Some(Stack::new(n, max_rows + n, max_tasks + 1)),
             rtol: RESIDUAL_RTOL,
             known_full: false,
@@ -165,7 +169,7 @@ impl SnsSolver {
 
     /// A task `x = rest` below every task of the stack (`None`: none, and in
     /// [`SnsSolver::solve_from`]'s levels `x = 0`, so that the tasks' null space comes to
-    /// rest). A joint-centering rate `-k (q - q_centre)` keeps the null space's motion away
+    /// rest, unless [`SnsSolver::with_rest_to_zero`] turned that off). A joint-centering rate `-k (q - q_centre)` keeps the null space's motion away
     /// from the joint limits.
     pub fn set_rest(&mut self, rest: Option<&[f64]>) {
         self.rest_on = rest.is_some();
@@ -177,6 +181,15 @@ impl SnsSolver {
     /// The relative residual tolerance of a saturation (default [`RESIDUAL_RTOL`]).
     pub fn with_tolerance(mut self, rtol: f64) -> Self {
         self.rtol = rtol;
+        self
+    }
+
+    /// Whether [`SnsSolver::solve_from`] ends its levels with the task `x = 0` when no rest
+    /// task is set (default `true`). With `false` the levels' smallest change of `from` leaves
+    /// what the tasks leave free at `from` (a caller whose `from` is already drawn towards the
+    /// unbounded solution), and the solve saves that last, `n`-row level.
+    pub fn with_rest_to_zero(mut self, on: bool) -> Self {
+        self.rest_to_zero = on;
         self
     }
 
@@ -310,7 +323,7 @@ impl SnsSolver {
         // Lowest priority: x = 0, i.e. dx = -from, so that what the tasks leave free (their
         // null space) comes to rest as fast as the box allows instead of keeping `from`'s
         // motion; without a box, [tasks; x = 0] is the tasks' minimum-norm solution.
-        if from.is_some() && !self.rest_on {
+        if from.is_some() && !self.rest_on && self.rest_to_zero {
             let (mut a, mut b) = shifted.push_rows(n)?;
             for j in 0..n {
                 a[(j, j)] = 1.0;
