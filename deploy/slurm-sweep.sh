@@ -18,4 +18,7 @@
 set -euo pipefail
 SWEEP="${SWEEP:-scenes/sweeps/cluttered.toml}"
 OUT="${OUT:-sweep-out}"
-srun tpm sweep "$SWEEP" --out "$OUT/shard-$SLURM_ARRAY_TASK_ID" --shard auto --jobs "${SLURM_CPUS_PER_TASK:-1}" "$@"
+# tpm is the batch step itself, not an srun step: at the time limit or on scancel, Slurm then
+# sends it one SIGTERM, and it writes the finished runs and summary.md (INTERRUPTED) before
+# exiting. Under srun a second SIGTERM follows at once and kills it while it writes.
+exec tpm sweep "$SWEEP" --out "$OUT/shard-$SLURM_ARRAY_TASK_ID" --shard auto --jobs "${SLURM_CPUS_PER_TASK:-1}" "$@"
