@@ -27,7 +27,8 @@ fn stack(n: usize, dims: &[usize], seed: u64) -> Stack {
 }
 
 /// The seed stack with task 0's rows scaled to singular values near (1, 0.5, 0.01): below the
-/// damping threshold, so both solvers take their SVD (Jacobi) path for it.
+/// damping threshold, so its pivot is damped: Siciliano–Slotine by its SVD (Jacobi), the TPM by
+/// the normal equations with sigma_min by inverse iteration (the group keeps its name).
 fn near_singular_seed() -> Stack {
     let mut s = stack(7, &[3, 1, 1, 1], 7);
     let mut a0 = s.task_a(0).clone_owned();
@@ -86,13 +87,17 @@ fn bench(c: &mut Criterion) {
         ("tpm", SolverKind::Tpm),
         ("ss", SolverKind::SicilianoSlotine),
     ] {
-        assert!(
-            solver
-                .solve(kind, &s, &damping)
-                .unwrap()
+        // Task 0 is damped: rank 3 with sigma_min below the threshold (SS computes it).
+        let sol = solver.solve(kind, &s, &damping).unwrap();
+        assert_eq!(sol.ranks()[0], 3);
+        if kind == SolverKind::SicilianoSlotine {
+            let s_min = sol
                 .singular_values(0)
-                .is_some()
-        );
+                .unwrap()
+                .iter()
+                .fold(f64::INFINITY, |m, v| m.min(*v));
+            assert!(s_min < damping.sigma_threshold);
+        }
         group.bench_function(label, |bch| {
             bch.iter(|| {
                 let sol = solver

@@ -181,7 +181,7 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
     for k in 0..stack.len() {
         let rows = stack.task_rows(k);
         let (s, mk) = (rows.start, rows.len());
-        let (rank, known) = pivot_pinv(ws, s, mk, damping, cut, &mut sol.sigma);
+        let (rank, known, by_pk) = pivot_pinv(ws, s, mk, damping, cut, &mut sol.sigma);
         push_state(sol, rank, mk, known);
 
         // G_ik and P_k kept: `resolve` forms w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i).
@@ -189,7 +189,7 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
             let col = (s + j) * mr..(s + j) * mr + s;
             ws.above[col.clone()].copy_from_slice(&ws.g[col]);
         }
-        let triangular = mk > 1 && !known;
+        let triangular = mk > 1 && !by_pk;
         ws.triangular[s] = triangular;
         if triangular {
             for a in 0..mk {
@@ -260,10 +260,14 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
     }
 }
 
-/// P_k = R_kk^# (damped), for R_kk = W V^T: V diag(coef) W^T, into `ws.pk`; or, when the
-/// Cholesky test shows sigma_min > sigma_threshold (so lambda = 0), nothing: R_kk^{-1} is then
-/// applied by triangular solves. Returns the pivot's rank and whether its singular values
-/// were computed (into `sigma`, indexed by stack row).
+/// P_k = R_kk^# (damped) into `ws.pk`, or nothing when the Cholesky test shows
+/// sigma_min > sigma_threshold (so lambda = 0): R_kk^{-1} is then applied by triangular solves.
+/// A nonsingular pivot (sigma_min above the rank cut) needs only sigma_min for its lambda (eq.
+/// of [`Damping::lambda_squared`]): `P_k = (R_kk^T R_kk + lambda^2 I)^{-1} R_kk^T`, with
+/// sigma_min by inverse iteration ([`smallest_singular_value`]). A singular one is truncated
+/// through its SVD, `R_kk = W V^T`: `P_k = V diag(coef) W^T`. Returns the pivot's rank,
+/// whether its singular values were computed (into `sigma`, indexed by stack row), and
+/// whether `ws.pk` holds P_k.
 fn pivot_pinv(
     ws: &mut Workspace,
     s: usize,
@@ -271,50 +275,183 @@ fn pivot_pinv(
     damping: &Damping,
     cut: f64,
     sigma: &mut [f64],
-) -> (usize, bool) {
+) -> (usize, bool, bool) {
     let mr = ws.mr;
-    let tiny = (cut * 1e-3) * (cut * 1e-3);
     if mk == 1 {
         let r = ws.g[s * mr + s];
         let sigma_0 = r.abs();
         sigma[s] = sigma_0;
         if sigma_0 > cut {
             ws.pk[0] = r / (r * r + damping.lambda_squared(sigma_0));
-            (1, true)
+            (1, true, true)
         } else {
             ws.pk[0] = 0.0;
-            (0, true)
+            (0, true, true)
         }
     } else if well_conditioned(&ws.g, mr, s, mk, damping, &mut ws.chol) {
         // P_k = R_kk^{-1}, applied by triangular solves below.
-        (mk, false)
-    } else {
-        for c in 0..mk {
-            for r in 0..mk {
-                ws.blk[c * mk + r] = ws.g[(s + c) * mr + s + r];
-            }
+        (mk, false, false)
+    } else if let Some(s_min) = nonsingular_sigma_min(ws, s, mk, cut) {
+        let lambda2 = damping.lambda_squared(s_min);
+        if lambda2 == 0.0 {
+            // P_k = R_kk^{-1}, applied by triangular solves below.
+            return (mk, false, false);
         }
-        orthogonalize(&mut ws.blk, mk, mk, mk, &mut ws.v, mk, tiny);
-        let rank = damped_coefficients(
-            &ws.blk,
-            mk,
-            mk,
-            damping,
-            cut,
-            &mut sigma[s..s + mk],
-            &mut ws.coef,
-        );
+        // (R^T R + lambda^2 I) X = R^T by Cholesky: X = P_k, where the normal equations'
+        // condition number (at most (||R||_F^2 + lambda^2) / (sigma_min^2 + lambda^2)) costs
+        // no more than 6 of the 16 digits; else the SVD.
+        let frobenius2: f64 = (0..mk)
+            .map(|c| {
+                let col = &ws.g[(s + c) * mr + s..(s + c) * mr + s + c + 1];
+                col.iter().map(|v| v * v).sum::<f64>()
+            })
+            .sum();
+        if frobenius2 + lambda2 > 1e6 * (s_min * s_min + lambda2) {
+            return svd_pinv(ws, s, mk, damping, cut, sigma);
+        }
+        gram(&ws.g, mr, s, mk, &mut ws.chol);
+        if !crate::jacobi::cholesky(&mut ws.chol, mk, -lambda2) {
+            return svd_pinv(ws, s, mk, damping, cut, sigma);
+        }
+        let l = &ws.chol;
         for bcol in 0..mk {
+            // Row bcol of R_kk (zero left of the diagonal), then L y = r, L^T x = y.
+            let x = &mut ws.pk[bcol * mk..(bcol + 1) * mk];
             for a in 0..mk {
-                let mut sum = 0.0;
-                for j in 0..mk {
-                    sum += ws.v[j * mk + a] * ws.coef[j] * ws.blk[j * mk + bcol];
+                let r = if a >= bcol {
+                    ws.g[(s + a) * mr + s + bcol]
+                } else {
+                    0.0
+                };
+                let mut y = r;
+                for i in 0..a {
+                    y -= l[i * mk + a] * x[i];
                 }
-                ws.pk[bcol * mk + a] = sum;
+                x[a] = y / l[a * mk + a];
+            }
+            for a in (0..mk).rev() {
+                let mut v = x[a];
+                for i in a + 1..mk {
+                    v -= l[a * mk + i] * x[i];
+                }
+                x[a] = v / l[a * mk + a];
             }
         }
-        (rank, true)
+        (mk, false, true)
+    } else {
+        svd_pinv(ws, s, mk, damping, cut, sigma)
     }
+}
+
+/// [`pivot_pinv`] through the SVD of R_kk (a pivot that may be singular).
+fn svd_pinv(
+    ws: &mut Workspace,
+    s: usize,
+    mk: usize,
+    damping: &Damping,
+    cut: f64,
+    sigma: &mut [f64],
+) -> (usize, bool, bool) {
+    let mr = ws.mr;
+    let tiny = (cut * 1e-3) * (cut * 1e-3);
+    for c in 0..mk {
+        for r in 0..mk {
+            ws.blk[c * mk + r] = ws.g[(s + c) * mr + s + r];
+        }
+    }
+    orthogonalize(&mut ws.blk, mk, mk, mk, &mut ws.v, mk, tiny);
+    let rank = damped_coefficients(
+        &ws.blk,
+        mk,
+        mk,
+        damping,
+        cut,
+        &mut sigma[s..s + mk],
+        &mut ws.coef,
+    );
+    for bcol in 0..mk {
+        for a in 0..mk {
+            let mut sum = 0.0;
+            for j in 0..mk {
+                sum += ws.v[j * mk + a] * ws.coef[j] * ws.blk[j * mk + bcol];
+            }
+            ws.pk[bcol * mk + a] = sum;
+        }
+    }
+    (rank, true, true)
+}
+
+/// The smallest singular value of the upper triangular pivot R_kk, if every diagonal entry
+/// is above `cut` and so is it: inverse iteration on `R^T R` (two triangular solves a step,
+/// from a start that grows the solution as LINPACK's condition estimator does), with the
+/// Rayleigh quotient `||R v||` of the unit iterate, an upper bound that converges to sigma_min
+/// (quadratically in the iterate's error); where it does not converge, bisection with the
+/// Cholesky test to 1e-10. Uses `ws.t1`, `ws.t2` and `ws.chol`.
+fn nonsingular_sigma_min(ws: &mut Workspace, s: usize, mk: usize, cut: f64) -> Option<f64> {
+    let (mr, g) = (ws.mr, &ws.g);
+    let r = |row: usize, col: usize| g[(s + col) * mr + s + row];
+    if (0..mk).any(|a| r(a, a).abs() <= cut) {
+        return None;
+    }
+    let (v, y) = (&mut ws.t1[..mk], &mut ws.t2[..mk]);
+    // R^T z = e, e_a = +-1 against the sum so far; then R y = z.
+    for a in 0..mk {
+        let sum: f64 = (0..a).map(|i| r(i, a) * v[i]).sum();
+        let e = if sum > 0.0 { -1.0 } else { 1.0 };
+        v[a] = (e - sum) / r(a, a);
+    }
+    let mut sigma = f64::INFINITY;
+    let mut converged = false;
+    for _ in 0..64 {
+        for a in (0..mk).rev() {
+            let sum: f64 = (a + 1..mk).map(|j| r(a, j) * y[j]).sum();
+            y[a] = (v[a] - sum) / r(a, a);
+        }
+        let norm = y.iter().map(|x| x * x).sum::<f64>().sqrt();
+        for (vi, yi) in v.iter_mut().zip(y.iter()) {
+            *vi = yi / norm;
+        }
+        // ||R v||
+        let rv2: f64 = (0..mk)
+            .map(|row| {
+                let e: f64 = (row..mk).map(|j| r(row, j) * v[j]).sum();
+                e * e
+            })
+            .sum();
+        let next = rv2.sqrt();
+        converged = sigma - next <= 1e-15 * next;
+        sigma = next;
+        if converged {
+            break;
+        }
+        // v <- R^{-T} v, for the next R^{-1} step.
+        for a in 0..mk {
+            let sum: f64 = (0..a).map(|i| r(i, a) * v[i]).sum();
+            v[a] = (v[a] - sum) / r(a, a);
+        }
+    }
+    // Where the two smallest singular values are too close for the iteration (it converges
+    // as their squared ratio): bisection below its bound with the Cholesky test (positive
+    // definite `R^T R - x^2 I` <=> sigma_min > x).
+    if converged {
+        return (sigma > cut).then_some(sigma);
+    }
+    let (g, chol) = (&ws.g, &mut ws.chol);
+    let mut above = |x: f64| {
+        gram(g, mr, s, mk, chol);
+        crate::jacobi::cholesky(chol, mk, x * x)
+    };
+    const RTOL: f64 = 1e-10;
+    let (mut lo, mut hi) = (0.0, sigma);
+    while hi - lo > RTOL * hi {
+        let mid = 0.5 * (lo + hi);
+        if above(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (hi > cut).then_some(hi)
 }
 
 /// Whether damping is on and the pivot `R_kk` (rows and columns `s..s + mk` of the upper
@@ -331,6 +468,13 @@ fn well_conditioned(
     if !damping.is_active() {
         return false;
     }
+    gram(g, mr, s, mk, chol);
+    let t = damping.sigma_threshold;
+    crate::jacobi::cholesky(chol, mk, t * t)
+}
+
+/// The lower triangle of `R_kk^T R_kk` into `chol` (column-major, ld mk).
+fn gram(g: &[f64], mr: usize, s: usize, mk: usize, chol: &mut [f64]) {
     for b in 0..mk {
         for a in b..mk {
             // (R^T R)[a, b] = sum_{r <= b} R[r, a] R[r, b]
@@ -341,8 +485,6 @@ fn well_conditioned(
             chol[b * mk + a] = sum;
         }
     }
-    let t = damping.sigma_threshold;
-    crate::jacobi::cholesky(chol, mk, t * t)
 }
 
 #[inline]
@@ -392,6 +534,86 @@ mod tests {
                 "row 4 is a combination of rows 0 and 3"
             );
         }
+    }
+
+    /// A workspace whose G holds the upper triangular `r` (mk x mk) as the pivot of rows
+    /// `s..s + mk`.
+    fn workspace_with_pivot(r: &nalgebra::DMatrix<f64>, s: usize) -> Workspace {
+        let mk = r.nrows();
+        let mut ws = Solver::new(7, s + mk, 3).ws;
+        let mr = ws.mr;
+        for c in 0..mk {
+            for row in 0..=c {
+                ws.g[(s + c) * mr + s + row] = r[(row, c)];
+            }
+        }
+        ws
+    }
+
+    /// Upper triangular pivots with singular values spread from 1 down to `small`, some with
+    /// the two smallest clustered: sigma_min by inverse iteration against nalgebra's SVD, and
+    /// the damped pseudo-inverse by the normal equations against the Jacobi SVD's, on pivots
+    /// above and below the damping threshold.
+    #[test]
+    fn the_damped_pivot_without_an_svd_equals_the_svds() {
+        let damping = Damping::with_lambda_max(0.07);
+        let mut checked = 0;
+        for (case, (mk, small, cluster)) in [
+            (2, 0.3_f64, false),
+            (3, 0.01, false),
+            (3, 0.02, true),
+            (6, 0.004, false),
+            (6, 0.03, true),
+            (4, 1e-5, false),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            // R = qr(U diag(sigma) V^T).r with pseudo-random orthogonal U, V.
+            let rot = |seed: usize| {
+                let m = nalgebra::DMatrix::from_fn(mk, mk, |i, j| {
+                    ((i * 7 + j * 3 + seed * 11) as f64 * 0.77).sin()
+                });
+                m.qr().q()
+            };
+            let sigma = nalgebra::DVector::from_fn(mk, |i, _| {
+                if cluster && i == mk - 2 {
+                    small * 1.001
+                } else {
+                    small.powf(i as f64 / (mk - 1) as f64)
+                }
+            });
+            let a =
+                rot(case) * nalgebra::DMatrix::from_diagonal(&sigma) * rot(case + 5).transpose();
+            let r = a.qr().r();
+            let s = 1;
+            let mut ws = workspace_with_pivot(&r, s);
+            let s_min = nonsingular_sigma_min(&mut ws, s, mk, 1e-10).unwrap();
+            let exact = r.clone().svd(false, false).singular_values.min();
+            assert!(
+                (s_min - exact).abs() <= 1e-10 * exact,
+                "case {case}: {s_min} against {exact}"
+            );
+            let mut sig = vec![0.0; s + mk];
+            let (rank, _, by_pk) = pivot_pinv(&mut ws, s, mk, &damping, 1e-10, &mut sig);
+            assert_eq!(rank, mk);
+            let fast = ws.pk[..mk * mk].to_vec();
+            let (_, known, _) = svd_pinv(&mut ws, s, mk, &damping, 1e-10, &mut sig);
+            assert!(known);
+            let svd = &ws.pk[..mk * mk];
+            if exact < damping.sigma_threshold {
+                assert!(by_pk, "case {case}: damped, so P_k is formed");
+                let scale = svd.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+                for (f, e) in fast.iter().zip(svd) {
+                    assert!(
+                        (f - e).abs() <= 1e-11 * scale,
+                        "case {case}: {f} against {e}"
+                    );
+                }
+                checked += 1;
+            }
+        }
+        assert!(checked >= 4);
     }
 
     /// A new right-hand side through the kept factorization gives what a fresh solve of the
