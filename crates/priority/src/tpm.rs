@@ -264,8 +264,9 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
 /// sigma_min > sigma_threshold (so lambda = 0): R_kk^{-1} is then applied by triangular solves.
 /// A nonsingular pivot (sigma_min above the rank cut) needs only sigma_min for its lambda (eq.
 /// of [`Damping::lambda_squared`]): `P_k = (R_kk^T R_kk + lambda^2 I)^{-1} R_kk^T`, with
-/// sigma_min by inverse iteration ([`smallest_singular_value`]). A singular one is truncated
-/// through its SVD, `R_kk = W V^T`: `P_k = V diag(coef) W^T`. Returns the pivot's rank,
+/// sigma_min by inverse iteration ([`nonsingular_sigma_min`]); one with dependent rows and
+/// clearly independent others the same at lambda_max ([`independent_rows`]). Any other is
+/// truncated through its SVD, `R_kk = W V^T`: `P_k = V diag(coef) W^T`. Returns the pivot's rank,
 /// whether its singular values were computed (into `sigma`, indexed by stack row), and
 /// whether `ws.pk` holds P_k.
 fn pivot_pinv(
@@ -297,50 +298,94 @@ fn pivot_pinv(
             // P_k = R_kk^{-1}, applied by triangular solves below.
             return (mk, false, false);
         }
-        // (R^T R + lambda^2 I) X = R^T by Cholesky: X = P_k, where the normal equations'
-        // condition number (at most (||R||_F^2 + lambda^2) / (sigma_min^2 + lambda^2)) costs
-        // no more than 6 of the 16 digits; else the SVD.
-        let frobenius2: f64 = (0..mk)
-            .map(|c| {
-                let col = &ws.g[(s + c) * mr + s..(s + c) * mr + s + c + 1];
-                col.iter().map(|v| v * v).sum::<f64>()
-            })
-            .sum();
-        if frobenius2 + lambda2 > 1e6 * (s_min * s_min + lambda2) {
-            return svd_pinv(ws, s, mk, damping, cut, sigma);
+        if normal_pinv(ws, s, mk, s_min, lambda2) {
+            (mk, false, true)
+        } else {
+            svd_pinv(ws, s, mk, damping, cut, sigma)
         }
-        gram(&ws.g, mr, s, mk, &mut ws.chol);
-        if !crate::jacobi::cholesky(&mut ws.chol, mk, -lambda2) {
-            return svd_pinv(ws, s, mk, damping, cut, sigma);
+    } else if let Some(rank) = independent_rows(ws, s, mk, damping) {
+        // Singular: damped at lambda_max, as `damped_coefficients` damps a pivot with a
+        // singular value at or below the cut.
+        if normal_pinv(ws, s, mk, 0.0, damping.lambda_squared(0.0)) {
+            (rank, false, true)
+        } else {
+            svd_pinv(ws, s, mk, damping, cut, sigma)
         }
-        let l = &ws.chol;
-        for bcol in 0..mk {
-            // Row bcol of R_kk (zero left of the diagonal), then L y = r, L^T x = y.
-            let x = &mut ws.pk[bcol * mk..(bcol + 1) * mk];
-            for a in 0..mk {
-                let r = if a >= bcol {
-                    ws.g[(s + a) * mr + s + bcol]
-                } else {
-                    0.0
-                };
-                let mut y = r;
-                for i in 0..a {
-                    y -= l[i * mk + a] * x[i];
-                }
-                x[a] = y / l[a * mk + a];
-            }
-            for a in (0..mk).rev() {
-                let mut v = x[a];
-                for i in a + 1..mk {
-                    v -= l[a * mk + i] * x[i];
-                }
-                x[a] = v / l[a * mk + a];
-            }
-        }
-        (mk, false, true)
     } else {
         svd_pinv(ws, s, mk, damping, cut, sigma)
     }
+}
+
+/// `P_k = (R_kk^T R_kk + lambda^2 I)^{-1} R_kk^T` into `ws.pk` by Cholesky, unless the normal
+/// equations' condition number (at most `(||R||_F^2 + lambda^2) / (sigma_min^2 + lambda^2)`)
+/// would cost more than 6 of the 16 digits or `lambda = 0` leaves them singular: false.
+/// With `R = U S V^T` it is `V diag(s / (s^2 + lambda^2)) U^T`, the SVD's damped inverse.
+fn normal_pinv(ws: &mut Workspace, s: usize, mk: usize, s_min: f64, lambda2: f64) -> bool {
+    let mr = ws.mr;
+    let frobenius2: f64 = (0..mk)
+        .map(|c| {
+            let col = &ws.g[(s + c) * mr + s..(s + c) * mr + s + c + 1];
+            col.iter().map(|v| v * v).sum::<f64>()
+        })
+        .sum();
+    if frobenius2 + lambda2 > 1e6 * (s_min * s_min + lambda2) {
+        return false;
+    }
+    gram(&ws.g, mr, s, mk, &mut ws.chol);
+    if !crate::jacobi::cholesky(&mut ws.chol, mk, -lambda2) {
+        return false;
+    }
+    let l = &ws.chol;
+    for bcol in 0..mk {
+        // Row bcol of R_kk (zero left of the diagonal), then L y = r, L^T x = y.
+        let x = &mut ws.pk[bcol * mk..(bcol + 1) * mk];
+        for a in 0..mk {
+            let r = if a >= bcol {
+                ws.g[(s + a) * mr + s + bcol]
+            } else {
+                0.0
+            };
+            let mut y = r;
+            for i in 0..a {
+                y -= l[i * mk + a] * x[i];
+            }
+            x[a] = y / l[a * mk + a];
+        }
+        for a in (0..mk).rev() {
+            let mut v = x[a];
+            for i in a + 1..mk {
+                v -= l[a * mk + i] * x[i];
+            }
+            x[a] = v / l[a * mk + a];
+        }
+    }
+    true
+}
+
+/// For a damped pivot with dependent rows (zero rows of R_kk, from the Gram–Schmidt) whose
+/// other rows are clearly independent (smallest singular value above 1e-4 ||R_kk||_F, by the
+/// Cholesky test on their Gram matrix): their number, the pivot's rank. Else none.
+fn independent_rows(ws: &mut Workspace, s: usize, mk: usize, damping: &Damping) -> Option<usize> {
+    let (mr, g) = (ws.mr, &ws.g);
+    let dependent = &ws.dependent[s..s + mk];
+    let rank = dependent.iter().filter(|&&d| !d).count();
+    if !damping.is_active() || rank == 0 || rank == mk {
+        return None;
+    }
+    let r = |row: usize, col: usize| g[(s + col) * mr + s + row];
+    let rows = (0..mk).filter(|&a| !dependent[a]);
+    let frobenius2: f64 = (0..mk)
+        .map(|a| (a..mk).map(|c| r(a, c) * r(a, c)).sum::<f64>())
+        .sum();
+    // The independent rows' Gram matrix, lower triangle, ld rank.
+    let chol = &mut ws.chol;
+    for (bi, b) in rows.clone().enumerate() {
+        for (ai, a) in rows.clone().enumerate().skip(bi) {
+            chol[bi * rank + ai] = (a.max(b)..mk).map(|c| r(a, c) * r(b, c)).sum();
+        }
+    }
+    let tau2 = 1e-8 * frobenius2;
+    crate::jacobi::cholesky(chol, rank, tau2).then_some(rank)
 }
 
 /// [`pivot_pinv`] through the SVD of R_kk (a pivot that may be singular).
@@ -614,6 +659,42 @@ mod tests {
             }
         }
         assert!(checked >= 4);
+    }
+
+    /// A pivot with a dependent row (a zero row of R, as the Gram–Schmidt leaves it) and
+    /// independent others: damped at lambda_max by the normal equations, the rank and P_k of
+    /// the Jacobi SVD's truncated, damped inverse.
+    #[test]
+    fn a_singular_damped_pivot_without_an_svd_equals_the_svds() {
+        let damping = Damping::with_lambda_max(0.07);
+        for (mk, zero) in [(3, 1), (6, 2), (6, 5), (4, 0)] {
+            let mut r = nalgebra::DMatrix::from_fn(mk, mk, |i, j| {
+                if i > j {
+                    0.0
+                } else {
+                    ((i * 5 + j * 3 + mk) as f64 * 0.61).cos() + if i == j { 1.5 } else { 0.0 }
+                }
+            });
+            r.row_mut(zero).fill(0.0);
+            let s = 2;
+            let mut ws = workspace_with_pivot(&r, s);
+            ws.dependent[s + zero] = true;
+            let mut sig = vec![0.0; s + mk];
+            let (rank, known, by_pk) = pivot_pinv(&mut ws, s, mk, &damping, 1e-10, &mut sig);
+            assert!(
+                by_pk && !known,
+                "mk {mk}: the normal equations, not the SVD"
+            );
+            let fast = ws.pk[..mk * mk].to_vec();
+            let (svd_rank, _, _) = svd_pinv(&mut ws, s, mk, &damping, 1e-10, &mut sig);
+            assert_eq!(rank, svd_rank);
+            assert_eq!(rank, mk - 1);
+            let svd = &ws.pk[..mk * mk];
+            let scale = svd.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            for (f, e) in fast.iter().zip(svd) {
+                assert!((f - e).abs() <= 1e-11 * scale, "mk {mk}: {f} against {e}");
+            }
+        }
     }
 
     /// A new right-hand side through the kept factorization gives what a fresh solve of the
