@@ -561,14 +561,11 @@ impl SnsSolver {
         len: usize,
         zero: Option<usize>,
     ) -> Result<(), PriorityError> {
-        if kind != SolverKind::Tpm {
-            self.factorize(kind, stack, damping, len, zero)?;
-            let x = self.solver.solution().x();
-            self.xs.copy_from_slice(x.as_slice());
-            return Ok(());
-        }
-        let fast = self.fast_holds(stack.len());
-        if !fast && !self.holds(len) {
+        // Siciliano–Slotine has no factorization to replay.
+        let tpm = kind == SolverKind::Tpm;
+        let fast = tpm && self.fast_holds(stack.len());
+        let held = fast || (tpm && self.holds(len));
+        if !held {
             self.factorize(kind, stack, damping, len, zero)?;
             let x = self.solver.solution().x();
             self.xs.copy_from_slice(x.as_slice());
