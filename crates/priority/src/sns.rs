@@ -526,8 +526,8 @@ impl SnsSolver {
     }
 
     /// `xs` = the solution of [`SnsSolver::build`]'s stack of the first `len` tasks (with no
-    /// variable saturated if `unsaturated`). With TPM from a factorization of the whole stack
-    /// with the same saturations and drops and the level's targets ([`Solver::resolve`]: the
+    /// variable saturated if `unsaturated`). With TPM from a factorization of (at least) those
+    /// tasks with the same saturations and drops and the level's targets ([`Solver::resolve`]: the
     /// Gram–Schmidt and the elimination of a stack's first tasks do not depend on the later
     /// ones; scales and substituted values change only the targets): the unbounded solve's
     /// while nothing is saturated or dropped, else `solver`'s, factorized when they change.

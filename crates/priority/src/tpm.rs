@@ -262,8 +262,8 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
 
 /// P_k = R_kk^# (damped) into `ws.pk`, or nothing when the Cholesky test shows
 /// sigma_min > sigma_threshold (so lambda = 0): R_kk^{-1} is then applied by triangular solves.
-/// A nonsingular pivot (sigma_min above the rank cut) needs only sigma_min for its lambda (eq.
-/// of [`Damping::lambda_squared`]): `P_k = (R_kk^T R_kk + lambda^2 I)^{-1} R_kk^T`, with
+/// A nonsingular pivot (sigma_min above the rank cut) needs only sigma_min for its lambda
+/// ([`Damping::lambda_squared`]): `P_k = (R_kk^T R_kk + lambda^2 I)^{-1} R_kk^T`, with
 /// sigma_min by inverse iteration ([`nonsingular_sigma_min`]); one with dependent rows and
 /// clearly independent others the same at lambda_max ([`independent_rows`]). Any other is
 /// truncated through its SVD, `R_kk = W V^T`: `P_k = V diag(coef) W^T`. Returns the pivot's rank,
