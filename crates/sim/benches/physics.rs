@@ -11,13 +11,11 @@ fn physics_step(c: &mut Criterion) {
     let robot = load_urdf(&path).expect("robots/lwr4.urdf");
     let chain = Chain::from_robot(&robot, "link_0", "flange").expect("chain");
     let q0 = fixtures::Q0;
-    let ball = ObstacleSpec {
-        name: "near".into(),
-        shape: ObstacleShape::Ball { radius: 0.04 },
-        position: [0.48, 0.06, 0.63],
-        rpy: [0.0; 3],
-        motion: None,
-    };
+    let ball = ObstacleSpec::fixed(
+        "near",
+        ObstacleShape::Ball { radius: 0.04 },
+        [0.48, 0.06, 0.63],
+    );
     let mut world =
         PhysicsWorld::new(&robot, &chain, &q0, &[ball], &PhysicsConfig::default()).expect("world");
     let mut u = [0.0; 7];

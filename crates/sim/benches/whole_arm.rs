@@ -13,16 +13,8 @@ use sim::{
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
-const Q0: [f64; 7] = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
-
 fn ball(name: &str, at: [f64; 3]) -> ObstacleSpec {
-    ObstacleSpec {
-        name: name.into(),
-        shape: ObstacleShape::Ball { radius: 0.04 },
-        position: at,
-        rpy: [0.0; 3],
-        motion: None,
-    }
+    ObstacleSpec::fixed(name, ObstacleShape::Ball { radius: 0.04 }, at)
 }
 
 fn control_tick(c: &mut Criterion) {
@@ -52,9 +44,9 @@ fn control_tick(c: &mut Criterion) {
                 policy,
                 ..ControllerConfig::default()
             };
-            let trajectory = fixtures::seed_circle(&chain, &Q0);
+            let trajectory = fixtures::seed_circle(&chain, &fixtures::Q0);
             let mut ctl = Controller::new(chain.clone(), config, trajectory).unwrap();
-            let mut q = Q0.to_vec();
+            let mut q = fixtures::Q0.to_vec();
             let mut k = 0usize;
             let name = format!("{set_name}_three_balls_{policy}");
             group.bench_function(name, |b| {
@@ -62,7 +54,7 @@ fn control_tick(c: &mut Criterion) {
                     // Along the circle, following its own command; restarted every 9 s.
                     if k == 9000 {
                         k = 0;
-                        q.copy_from_slice(&Q0);
+                        q.copy_from_slice(&fixtures::Q0);
                     }
                     let r = ctl.step(k as f64 * 1e-3, &q, &set).unwrap();
                     for (qj, v) in q.iter_mut().zip(r.qdot_cmd.iter()) {

@@ -14,16 +14,8 @@ use control::{Controller, ControllerConfig, Policy};
 use kinematics::{Chain, load_urdf};
 use sim::{ArmGeometry, ObstacleSet, ObstacleShape, ObstacleSpec, whole_arm_points};
 
-const Q0: [f64; 7] = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
-
 fn ball(name: &str, at: [f64; 3]) -> ObstacleSpec {
-    ObstacleSpec {
-        name: name.into(),
-        shape: ObstacleShape::Ball { radius: 0.04 },
-        position: at,
-        rpy: [0.0; 3],
-        motion: None,
-    }
+    ObstacleSpec::fixed(name, ObstacleShape::Ball { radius: 0.04 }, at)
 }
 
 fn main() {
@@ -49,9 +41,9 @@ fn main() {
         policy,
         ..ControllerConfig::default()
     };
-    let trajectory = fixtures::seed_circle(&chain, &Q0);
+    let trajectory = fixtures::seed_circle(&chain, &fixtures::Q0);
     let mut ctl = Controller::new(chain, config, trajectory).expect("a valid controller");
-    let (mut q, mut sum) = (Q0.to_vec(), 0.0);
+    let (mut q, mut sum) = (fixtures::Q0.to_vec(), 0.0);
     for k in 0..9000 {
         let r = ctl.step(k as f64 * 1e-3, &q, &set).expect("a tick");
         for (qj, v) in q.iter_mut().zip(r.qdot_cmd.iter()) {

@@ -113,6 +113,17 @@ pub(crate) fn y_to_z() -> Pose {
 }
 
 impl ObstacleSpec {
+    /// A fixed obstacle, unrotated, centred at `position` (world frame, m).
+    pub fn fixed(name: &str, shape: ObstacleShape, position: [f64; 3]) -> Self {
+        Self {
+            name: name.into(),
+            shape,
+            position,
+            rpy: [0.0; 3],
+            motion: None,
+        }
+    }
+
     /// Checks what serde cannot: a name, positive finite sizes, finite numbers everywhere.
     pub fn validate(&self) -> Result<(), String> {
         let ctx = |e: String| format!("obstacle `{}`: {e}", self.name);

@@ -16,13 +16,7 @@ fn lwr4() -> (Robot, Chain) {
 }
 
 fn ball(name: &str, centre: Point3<f64>, radius: f64) -> ObstacleSpec {
-    ObstacleSpec {
-        name: name.into(),
-        shape: ObstacleShape::Ball { radius },
-        position: centre.coords.into(),
-        rpy: [0.0; 3],
-        motion: None,
-    }
+    ObstacleSpec::fixed(name, ObstacleShape::Ball { radius }, centre.coords.into())
 }
 
 /// World poses of every chain frame at `q`, by the kinematics crate.

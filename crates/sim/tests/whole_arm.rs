@@ -12,13 +12,7 @@ use sim::{ArmGeometry, ObstacleSet, ObstacleShape, ObstacleSpec, whole_arm_point
 static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 fn ball(name: &str, radius: f64, at: [f64; 3]) -> ObstacleSpec {
-    ObstacleSpec {
-        name: name.into(),
-        shape: ObstacleShape::Ball { radius },
-        position: at,
-        rpy: [0.0; 3],
-        motion: None,
-    }
+    ObstacleSpec::fixed(name, ObstacleShape::Ball { radius }, at)
 }
 
 const BOX_OBJ: &str = "v -0.1 -0.05 -0.2\nv 0.1 -0.05 -0.2\nv 0.1 0.05 -0.2\nv -0.1 0.05 -0.2\n\
