@@ -151,18 +151,8 @@ fn a_run_is_checked_against_its_limits() {
 /// line naming the file, exit 2.
 #[test]
 fn a_damaged_log_is_an_error_not_a_panic() {
-    let seeds = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/recover");
     let mut damaged = 0;
-    for entry in std::fs::read_dir(&seeds).unwrap() {
-        let path = entry.unwrap().path();
-        if !path
-            .file_name()
-            .unwrap()
-            .to_string_lossy()
-            .starts_with("crash-")
-        {
-            continue;
-        }
+    for path in fixtures::fuzz_crashes("recover") {
         let out = tpm(&["check-limits", path.to_str().unwrap()]);
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{}: {err}", path.display());

@@ -184,18 +184,8 @@ fn a_chunk_claiming_2_pow_60_uncompressed_bytes_fails_the_damage_check_not_the_a
 
 #[test]
 fn the_fuzzers_crash_inputs_recover_without_a_panic() {
-    let seeds = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/recover");
     let mut crashes = 0;
-    for entry in std::fs::read_dir(&seeds).unwrap() {
-        let path = entry.unwrap().path();
-        if !path
-            .file_name()
-            .unwrap()
-            .to_string_lossy()
-            .starts_with("crash-")
-        {
-            continue;
-        }
+    for path in fixtures::fuzz_crashes("recover") {
         let bytes = std::fs::read(&path).unwrap();
         let _ = recover(
             &bytes[..],
@@ -205,5 +195,5 @@ fn the_fuzzers_crash_inputs_recover_without_a_panic() {
         );
         crashes += 1;
     }
-    assert!(crashes >= 4, "the crash inputs are in {}", seeds.display());
+    assert!(crashes >= 4, "the crash inputs are in fuzz/seeds/recover");
 }
