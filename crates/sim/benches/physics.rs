@@ -14,22 +14,14 @@ fn physics_step(c: &mut Criterion) {
     let ball = ObstacleSpec::fixed(
         "near",
         ObstacleShape::Ball { radius: 0.04 },
-        [0.48, 0.06, 0.63],
+        fixtures::PHYSICS_BENCH_BALL,
     );
     let mut world =
         PhysicsWorld::new(&robot, &chain, &q0, &[ball], &PhysicsConfig::default()).expect("world");
     let mut u = [0.0; 7];
     c.bench_function("physics_step_lwr4_one_ball", |b| {
         b.iter(|| {
-            // A slow oscillation: the arm keeps moving but stays in its workspace.
-            let s = (world.time() * std::f64::consts::TAU / 4.0).sin();
-            for (i, ui) in u.iter_mut().enumerate() {
-                *ui = if i.is_multiple_of(2) {
-                    0.2 * s
-                } else {
-                    -0.2 * s
-                };
-            }
+            fixtures::physics_bench_command(world.time(), &mut u);
             world.step(black_box(&u));
         })
     });

@@ -7,8 +7,8 @@ use crate::dynamics::{
     IntegrationParameters, RigidBodyHandle, RigidBodySet, RigidBodyType, RigidBodyVelocity,
 };
 use crate::math::{
-    ANG_DIM, AngDim, AngVector, DIM, DVector, Dim, Jacobian, Pose, Real, SPATIAL_DIM,
-    SimdAngVector, Vector,
+    ANG_DIM, AngDim, AngVector, DIM, DVector, Dim, Jacobian, Pose, Real, Rotation, SPATIAL_DIM,
+    SimdAngVector, SpatialVector, Vector,
 };
 use crate::prelude::MultibodyJoint;
 #[cfg(feature = "dim3")]
@@ -134,6 +134,42 @@ pub struct MultibodyDofCoupling {
     pub offset: Real,
 }
 
+/// What [`Multibody::forward_kinematics`] reads of one link: its structure, its joint frames and
+/// coordinates, and its rigid-body's type and local centre of mass. Two calls with equal
+/// snapshots of every link (and the same number of DoFs) compute the same link poses, shifts
+/// and body Jacobians.
+#[derive(Copy, Clone, Debug, PartialEq)]
+struct ForwardKinematicsInput {
+    rigid_body: RigidBodyHandle,
+    parent_internal_id: usize,
+    assembly_id: usize,
+    locked_axes: u8,
+    local_frame1: Pose,
+    local_frame2: Pose,
+    coords: SpatialVector,
+    joint_rot: Rotation,
+    body_type: Option<RigidBodyType>,
+    local_com: Vector,
+}
+
+impl ForwardKinematicsInput {
+    fn new(link: &MultibodyLink, bodies: &RigidBodySet) -> Self {
+        let rb = bodies.get(link.rigid_body);
+        Self {
+            rigid_body: link.rigid_body,
+            parent_internal_id: link.parent_internal_id,
+            assembly_id: link.assembly_id,
+            locked_axes: link.joint.data.locked_axes.bits(),
+            local_frame1: link.joint.data.local_frame1,
+            local_frame2: link.joint.data.local_frame2,
+            coords: link.joint.coords,
+            joint_rot: link.joint.joint_rot,
+            body_type: rb.map(|rb| rb.body_type),
+            local_com: rb.map_or(Vector::ZERO, |rb| rb.mprops.local_mprops.local_com),
+        }
+    }
+}
+
 /// An articulated body simulated using the reduced-coordinates approach.
 #[cfg_attr(feature = "serde-serialize", derive(Serialize, Deserialize))]
 #[derive(Clone, Debug)]
@@ -178,6 +214,10 @@ pub struct Multibody {
     coriolis_v: Vec<OMatrix<Real, Dim, Dyn>>,
     coriolis_w: Vec<OMatrix<Real, AngDim, Dyn>>,
     i_coriolis_dt: Jacobian<Real>,
+    /// The inputs of the last forward kinematics, one per link (empty when unknown): see
+    /// [`Multibody::forward_kinematics_if_changed`].
+    #[cfg_attr(feature = "serde-serialize", serde(skip))]
+    fk_inputs: Vec<ForwardKinematicsInput>,
 }
 impl Default for Multibody {
     fn default() -> Self {
@@ -214,6 +254,7 @@ impl Multibody {
             root_is_dynamic: false,
             self_contacts_enabled,
             couplings: Vec::new(),
+            fk_inputs: Vec::new(),
             // solver_workspace: Some(SolverWorkspace::new()),
         }
     }
@@ -1555,6 +1596,41 @@ impl Multibody {
          * Compute body jacobians.
          */
         self.update_body_jacobians();
+
+        self.fk_inputs.clear();
+        self.fk_inputs.extend(
+            self.links
+                .iter()
+                .map(|link| ForwardKinematicsInput::new(link, bodies)),
+        );
+    }
+
+    /// [`Self::forward_kinematics`], unless nothing it reads changed since its last call: the
+    /// links, their joints' frames and coordinates, their rigid-bodies' types and local centres
+    /// of mass, and (with `read_root_pose_from_rigid_body`) the root rigid-body's pose. A
+    /// skipped call would have computed the same values. Returns whether it ran.
+    ///
+    /// The physics pipeline calls this at the start of a step: the forward kinematics at the
+    /// end of the previous step already matches the multibody unless the user changed it
+    /// in between (moved a joint or the root, changed a frame or a mass).
+    pub fn forward_kinematics_if_changed(
+        &mut self,
+        bodies: &RigidBodySet,
+        read_root_pose_from_rigid_body: bool,
+    ) -> bool {
+        // The root's type and pose first: both are inputs of the comparison below.
+        self.update_root_type(bodies, read_root_pose_from_rigid_body);
+        let unchanged = self.fk_inputs.len() == self.links.len()
+            && self
+                .links
+                .iter()
+                .zip(&self.fk_inputs)
+                .all(|(link, input)| ForwardKinematicsInput::new(link, bodies) == *input);
+        if unchanged {
+            return false;
+        }
+        self.forward_kinematics(bodies, read_root_pose_from_rigid_body);
+        true
     }
 
     /// Computes the ids of all the links between the root and the link identified by `link_id`.
@@ -1992,6 +2068,123 @@ mod test {
         add_body_mass_quadforms(&mut got, &mut got_acc, &j, active, mass, inertia, augmented);
         assert!((got - expected).amax() < 1.0e-12);
         assert!((got_acc - expected_acc).amax() < 1.0e-12);
+    }
+
+    /// A fixed root with three revolute links along z, each swinging about x, with its
+    /// centre of mass off the axis; limits on every joint when `limits` is given. The
+    /// multibody's links and bodies, root first.
+    #[cfg(feature = "dim3")]
+    fn hanging_chain(
+        limits: Option<[Real; 2]>,
+    ) -> (
+        crate::pipeline::PhysicsWorld,
+        Vec<crate::prelude::RigidBodyHandle>,
+    ) {
+        use crate::prelude::{MassProperties, RevoluteJointBuilder};
+        let mut world = crate::pipeline::PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, -9.81, 0.0);
+        let mut handles = vec![world.insert_body(RigidBodyBuilder::fixed())];
+        for i in 0..3 {
+            let body = RigidBodyBuilder::dynamic()
+                .translation(Vector::new(0.0, 0.0, 0.5 * (i + 1) as Real))
+                .additional_mass_properties(MassProperties::new(
+                    Vector::new(0.0, 0.1, 0.2),
+                    1.0,
+                    Vector::new(0.01, 0.02, 0.03),
+                ));
+            handles.push(world.insert_body(body));
+            let mut joint = RevoluteJointBuilder::new(Vector::X)
+                .local_anchor1(Vector::new(0.0, 0.0, 0.5))
+                .build();
+            if let Some(l) = limits {
+                joint.set_limits(l);
+            }
+            world
+                .multibody_joints
+                .insert(handles[i], handles[i + 1], joint, true)
+                .unwrap();
+        }
+        (world, handles)
+    }
+
+    /// After a step, the start-of-step forward kinematics is skipped; any change of what it
+    /// reads (a joint's coordinate, a joint frame, the root's pose, a body's centre of mass)
+    /// runs it again, with the same result as a full forward kinematics.
+    #[cfg(feature = "dim3")]
+    #[test]
+    fn forward_kinematics_runs_again_only_when_its_inputs_change() {
+        use crate::prelude::MassProperties;
+        let (mut world, handles) = hanging_chain(None);
+        world.step();
+        let id = *world.multibody_joints.rigid_body_link(handles[3]).unwrap();
+        let poses = |mb: &super::Multibody| -> Vec<super::Pose> {
+            mb.links().map(|l| *l.local_to_world()).collect()
+        };
+        let check = |world: &mut crate::pipeline::PhysicsWorld, expect_run: bool| {
+            let bodies = &world.bodies;
+            let mb = world
+                .multibody_joints
+                .get_multibody_mut(id.multibody)
+                .unwrap();
+            let mut full = mb.clone();
+            full.forward_kinematics(bodies, true);
+            assert_eq!(mb.forward_kinematics_if_changed(bodies, true), expect_run);
+            assert_eq!(poses(mb), poses(&full));
+            assert_eq!(mb.body_jacobians, full.body_jacobians);
+            // Once run, nothing changed any more.
+            assert!(!mb.forward_kinematics_if_changed(bodies, true));
+        };
+        check(&mut world, false);
+
+        let mb = world.multibody_joints.get_multibody_mut(id.multibody).unwrap();
+        mb.link_mut(2).unwrap().joint.apply_displacement(&[0.1]);
+        check(&mut world, true);
+
+        let mb = world.multibody_joints.get_multibody_mut(id.multibody).unwrap();
+        mb.link_mut(1)
+            .unwrap()
+            .joint
+            .data
+            .set_local_anchor2(Vector::new(0.0, 0.01, 0.0));
+        check(&mut world, true);
+
+        world.bodies[handles[0]].set_translation(Vector::new(0.0, 0.2, 0.0), true);
+        check(&mut world, true);
+
+        world.bodies[handles[2]].set_additional_mass_properties(
+            MassProperties::new(Vector::new(0.0, 0.3, 0.0), 1.0, Vector::new(0.01, 0.02, 0.03)),
+            true,
+        );
+        let colliders = &world.colliders;
+        world.bodies[handles[2]].recompute_mass_properties_from_colliders(colliders);
+        check(&mut world, true);
+    }
+
+    /// Limits the joints never reach change nothing: the same steps with and without them
+    /// give the same bits. A limit the motion reaches still holds.
+    #[cfg(feature = "dim3")]
+    #[test]
+    fn unreached_limits_change_nothing_and_reached_ones_hold() {
+        let coords = |world: &crate::pipeline::PhysicsWorld, h| {
+            let id = *world.multibody_joints.rigid_body_link(h).unwrap();
+            let mb = world.multibody_joints.get_multibody(id.multibody).unwrap();
+            mb.links().map(|l| l.joint.coords()[3]).collect::<Vec<_>>()
+        };
+        let (mut free, h_free) = hanging_chain(None);
+        let (mut wide, h_wide) = hanging_chain(Some([-10.0, 10.0]));
+        let (mut tight, h_tight) = hanging_chain(Some([-0.05, 0.05]));
+        let mut swing: Real = 0.0;
+        for _ in 0..200 {
+            free.step();
+            wide.step();
+            tight.step();
+            let q = coords(&tight, h_tight[3]);
+            swing = swing.max(coords(&free, h_free[3])[1].abs());
+            // Rapier's limits are soft: a small overshoot, corrected over the next steps.
+            assert!(q.iter().all(|q| q.abs() < 0.1), "{q:?}");
+        }
+        assert!(swing > 0.5, "the free chain swings through the tight limits: {swing}");
+        assert_eq!(coords(&free, h_free[3]), coords(&wide, h_wide[3]));
     }
 
     #[test]
