@@ -558,7 +558,7 @@ fn scene_cases(c: &mut Corpus) {
         "physics unknown",
         "physics = \"rapier\"",
         "physics = \"bullet\"",
-        "physics",
+        "physics =",
         "unknown variant",
     );
     c.edit(
