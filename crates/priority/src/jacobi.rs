@@ -123,6 +123,15 @@ pub(crate) fn damped_coefficients(
 /// Returns false, leaving `g` partly overwritten, unless `G - shift I` is positive definite.
 /// With `G = M M^T`, success at `shift = t^2` is exactly `sigma_min(M) > t`.
 pub(crate) fn cholesky(g: &mut [f64], k: usize, shift: f64) -> bool {
+    cholesky_of::<0>(g, k, shift)
+}
+
+/// [`cholesky`] with `K` = k when k is known at compile time (loops of constant length), 0 when
+/// it is not.
+pub(crate) fn cholesky_of<const K: usize>(g: &mut [f64], k: usize, shift: f64) -> bool {
+    debug_assert!(K == 0 || K == k);
+    let k = if K > 0 { K } else { k };
+    let g = &mut g[..k * k];
     for j in 0..k {
         let mut d = g[j * k + j] - shift;
         for i in 0..j {

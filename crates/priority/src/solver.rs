@@ -126,6 +126,8 @@ pub(crate) struct Workspace {
     pub pivots: Vec<f64>,
     pub triangular: Vec<bool>,
     pub coef: Vec<f64>,
+    /// TPM: the current pivot R_kk, dense (m_k x m_k, ld m_k).
+    pub rkk: Vec<f64>,
     /// A task's Gram matrix and its Cholesky factor (m_k x m_k, ld m_k).
     pub gram: Vec<f64>,
     pub chol: Vec<f64>,
@@ -172,6 +174,7 @@ impl Solver {
             pivots: vec![0.0; mr * mr],
             triangular: vec![false; mr],
             coef: vec![0.0; mr],
+            rkk: vec![0.0; mr * mr],
             gram: vec![0.0; mr * mr],
             chol: vec![0.0; mr * mr],
             p: vec![0.0; n * n],

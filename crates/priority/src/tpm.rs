@@ -277,28 +277,60 @@ fn pivot_pinv(
     cut: f64,
     sigma: &mut [f64],
 ) -> (usize, bool, bool) {
-    let mr = ws.mr;
-    if mk == 1 {
-        let r = ws.g[s * mr + s];
-        let sigma_0 = r.abs();
-        sigma[s] = sigma_0;
-        if sigma_0 > cut {
-            ws.pk[0] = r / (r * r + damping.lambda_squared(sigma_0));
-            (1, true, true)
-        } else {
-            ws.pk[0] = 0.0;
-            (0, true, true)
+    // The common task dimensions get loops of constant length.
+    match mk {
+        1 => {
+            let r = ws.g[s * ws.mr + s];
+            let sigma_0 = r.abs();
+            sigma[s] = sigma_0;
+            if sigma_0 > cut {
+                ws.pk[0] = r / (r * r + damping.lambda_squared(sigma_0));
+                (1, true, true)
+            } else {
+                ws.pk[0] = 0.0;
+                (0, true, true)
+            }
         }
-    } else if well_conditioned(&ws.g, mr, s, mk, damping, &mut ws.chol) {
-        // P_k = R_kk^{-1}, applied by triangular solves below.
-        (mk, false, false)
-    } else if let Some(s_min) = nonsingular_sigma_min(ws, s, mk, cut) {
+        2 => block_pinv::<2>(ws, s, mk, damping, cut, sigma),
+        3 => block_pinv::<3>(ws, s, mk, damping, cut, sigma),
+        6 => block_pinv::<6>(ws, s, mk, damping, cut, sigma),
+        _ => block_pinv::<0>(ws, s, mk, damping, cut, sigma),
+    }
+}
+
+/// [`pivot_pinv`] of a pivot with `mk > 1` rows, on a dense copy of R_kk in `ws.rkk` (ld mk)
+/// and its Gram matrix `R_kk^T R_kk` in `ws.gram` (lower triangle, ld mk), formed once. `M`
+/// is mk when it is known at compile time, 0 when it is not.
+fn block_pinv<const M: usize>(
+    ws: &mut Workspace,
+    s: usize,
+    mk: usize,
+    damping: &Damping,
+    cut: f64,
+    sigma: &mut [f64],
+) -> (usize, bool, bool) {
+    debug_assert!(M == 0 || M == mk);
+    let mk = if M > 0 { M } else { mk };
+    load_pivot(ws, s, mk);
+    let mut gram_known = false;
+    if damping.is_active() {
+        gram::<M>(&ws.rkk, mk, &mut ws.gram);
+        gram_known = true;
+        // sigma_min > sigma_threshold <=> R^T R - threshold^2 I is positive definite.
+        let t = damping.sigma_threshold;
+        ws.chol[..mk * mk].copy_from_slice(&ws.gram[..mk * mk]);
+        if crate::jacobi::cholesky_of::<M>(&mut ws.chol, mk, t * t) {
+            // P_k = R_kk^{-1}, applied by triangular solves below.
+            return (mk, false, false);
+        }
+    }
+    if let Some(s_min) = nonsingular_sigma_min::<M>(ws, mk, cut, &mut gram_known) {
         let lambda2 = damping.lambda_squared(s_min);
         if lambda2 == 0.0 {
             // P_k = R_kk^{-1}, applied by triangular solves below.
             return (mk, false, false);
         }
-        if normal_pinv(ws, s, mk, s_min, lambda2) {
+        if normal_pinv::<M>(ws, mk, s_min, lambda2) {
             (mk, false, true)
         } else {
             svd_pinv(ws, s, mk, damping, cut, sigma)
@@ -306,7 +338,10 @@ fn pivot_pinv(
     } else if let Some(rank) = independent_rows(ws, s, mk, damping) {
         // Singular: damped at lambda_max, as `damped_coefficients` damps a pivot with a
         // singular value at or below the cut.
-        if normal_pinv(ws, s, mk, 0.0, damping.lambda_squared(0.0)) {
+        if !gram_known {
+            gram::<M>(&ws.rkk, mk, &mut ws.gram);
+        }
+        if normal_pinv::<M>(ws, mk, 0.0, damping.lambda_squared(0.0)) {
             (rank, false, true)
         } else {
             svd_pinv(ws, s, mk, damping, cut, sigma)
@@ -316,35 +351,43 @@ fn pivot_pinv(
     }
 }
 
+/// R_kk (rows and columns `s..s + mk` of `ws.g`) into `ws.rkk`, dense with ld mk.
+fn load_pivot(ws: &mut Workspace, s: usize, mk: usize) {
+    let mr = ws.mr;
+    for c in 0..mk {
+        let col = &ws.g[(s + c) * mr + s..(s + c) * mr + s + mk];
+        ws.rkk[c * mk..(c + 1) * mk].copy_from_slice(col);
+    }
+}
+
 /// `P_k = (R_kk^T R_kk + lambda^2 I)^{-1} R_kk^T` into `ws.pk` by Cholesky, unless the normal
 /// equations' condition number (at most `(||R||_F^2 + lambda^2) / (sigma_min^2 + lambda^2)`)
 /// would cost more than 6 of the 16 digits or `lambda = 0` leaves them singular: false.
 /// With `R = U S V^T` it is `V diag(s / (s^2 + lambda^2)) U^T`, the SVD's damped inverse.
-fn normal_pinv(ws: &mut Workspace, s: usize, mk: usize, s_min: f64, lambda2: f64) -> bool {
-    let mr = ws.mr;
+/// Reads R_kk from `ws.rkk` and its Gram matrix from `ws.gram`.
+fn normal_pinv<const M: usize>(ws: &mut Workspace, mk: usize, s_min: f64, lambda2: f64) -> bool {
+    let mk = if M > 0 { M } else { mk };
+    let rk = &ws.rkk[..mk * mk];
     let frobenius2: f64 = (0..mk)
         .map(|c| {
-            let col = &ws.g[(s + c) * mr + s..(s + c) * mr + s + c + 1];
+            let col = &rk[c * mk..c * mk + c + 1];
             col.iter().map(|v| v * v).sum::<f64>()
         })
         .sum();
     if frobenius2 + lambda2 > 1e6 * (s_min * s_min + lambda2) {
         return false;
     }
-    gram(&ws.g, mr, s, mk, &mut ws.chol);
-    if !crate::jacobi::cholesky(&mut ws.chol, mk, -lambda2) {
+    ws.chol[..mk * mk].copy_from_slice(&ws.gram[..mk * mk]);
+    if !crate::jacobi::cholesky_of::<M>(&mut ws.chol, mk, -lambda2) {
         return false;
     }
-    let l = &ws.chol;
+    let l = &ws.chol[..mk * mk];
+    let pk = &mut ws.pk[..mk * mk];
     for bcol in 0..mk {
         // Row bcol of R_kk (zero left of the diagonal), then L y = r, L^T x = y.
-        let x = &mut ws.pk[bcol * mk..(bcol + 1) * mk];
+        let x = &mut pk[bcol * mk..(bcol + 1) * mk];
         for a in 0..mk {
-            let r = if a >= bcol {
-                ws.g[(s + a) * mr + s + bcol]
-            } else {
-                0.0
-            };
+            let r = if a >= bcol { rk[a * mk + bcol] } else { 0.0 };
             let mut y = r;
             for i in 0..a {
                 y -= l[i * mk + a] * x[i];
@@ -366,13 +409,13 @@ fn normal_pinv(ws: &mut Workspace, s: usize, mk: usize, s_min: f64, lambda2: f64
 /// other rows are clearly independent (smallest singular value above 1e-4 ||R_kk||_F, by the
 /// Cholesky test on their Gram matrix): their number, the pivot's rank. Else none.
 fn independent_rows(ws: &mut Workspace, s: usize, mk: usize, damping: &Damping) -> Option<usize> {
-    let (mr, g) = (ws.mr, &ws.g);
+    let rk = &ws.rkk;
     let dependent = &ws.dependent[s..s + mk];
     let rank = dependent.iter().filter(|&&d| !d).count();
     if !damping.is_active() || rank == 0 || rank == mk {
         return None;
     }
-    let r = |row: usize, col: usize| g[(s + col) * mr + s + row];
+    let r = |row: usize, col: usize| rk[col * mk + row];
     let rows = (0..mk).filter(|&a| !dependent[a]);
     let frobenius2: f64 = (0..mk)
         .map(|a| (a..mk).map(|c| r(a, c) * r(a, c)).sum::<f64>())
@@ -431,10 +474,17 @@ fn svd_pinv(
 /// from a start that grows the solution as LINPACK's condition estimator does), with the
 /// Rayleigh quotient `||R v||` of the unit iterate, an upper bound that converges to sigma_min
 /// (quadratically in the iterate's error); where it does not converge, bisection with the
-/// Cholesky test to 1e-10. Uses `ws.t1`, `ws.t2` and `ws.chol`.
-fn nonsingular_sigma_min(ws: &mut Workspace, s: usize, mk: usize, cut: f64) -> Option<f64> {
-    let (mr, g) = (ws.mr, &ws.g);
-    let r = |row: usize, col: usize| g[(s + col) * mr + s + row];
+/// Cholesky test to 1e-10 (on `ws.gram`, formed here unless `gram_known`). Reads R_kk from
+/// `ws.rkk`; uses `ws.t1`, `ws.t2` and `ws.chol`.
+fn nonsingular_sigma_min<const M: usize>(
+    ws: &mut Workspace,
+    mk: usize,
+    cut: f64,
+    gram_known: &mut bool,
+) -> Option<f64> {
+    let mk = if M > 0 { M } else { mk };
+    let rk = &ws.rkk[..mk * mk];
+    let r = |row: usize, col: usize| rk[col * mk + row];
     if (0..mk).any(|a| r(a, a).abs() <= cut) {
         return None;
     }
@@ -481,10 +531,14 @@ fn nonsingular_sigma_min(ws: &mut Workspace, s: usize, mk: usize, cut: f64) -> O
     if converged {
         return (sigma > cut).then_some(sigma);
     }
-    let (g, chol) = (&ws.g, &mut ws.chol);
+    if !*gram_known {
+        gram::<M>(&ws.rkk, mk, &mut ws.gram);
+        *gram_known = true;
+    }
+    let (gram, chol) = (&ws.gram[..mk * mk], &mut ws.chol[..mk * mk]);
     let mut above = |x: f64| {
-        gram(g, mr, s, mk, chol);
-        crate::jacobi::cholesky(chol, mk, x * x)
+        chol.copy_from_slice(gram);
+        crate::jacobi::cholesky_of::<M>(chol, mk, x * x)
     };
     const RTOL: f64 = 1e-10;
     let (mut lo, mut hi) = (0.0, sigma);
@@ -499,35 +553,19 @@ fn nonsingular_sigma_min(ws: &mut Workspace, s: usize, mk: usize, cut: f64) -> O
     (hi > cut).then_some(hi)
 }
 
-/// Whether damping is on and the pivot `R_kk` (rows and columns `s..s + mk` of the upper
-/// triangular `g`, ld `mr`) has `sigma_min > sigma_threshold`: Cholesky of
-/// `R_kk^T R_kk - threshold^2 I`.
-fn well_conditioned(
-    g: &[f64],
-    mr: usize,
-    s: usize,
-    mk: usize,
-    damping: &Damping,
-    chol: &mut [f64],
-) -> bool {
-    if !damping.is_active() {
-        return false;
-    }
-    gram(g, mr, s, mk, chol);
-    let t = damping.sigma_threshold;
-    crate::jacobi::cholesky(chol, mk, t * t)
-}
-
-/// The lower triangle of `R_kk^T R_kk` into `chol` (column-major, ld mk).
-fn gram(g: &[f64], mr: usize, s: usize, mk: usize, chol: &mut [f64]) {
+/// The lower triangle of `R_kk^T R_kk` into `gram` (column-major, ld mk), from the upper
+/// triangular `rk` (column-major, ld mk).
+fn gram<const M: usize>(rk: &[f64], mk: usize, gram: &mut [f64]) {
+    let mk = if M > 0 { M } else { mk };
+    let (rk, gram) = (&rk[..mk * mk], &mut gram[..mk * mk]);
     for b in 0..mk {
         for a in b..mk {
             // (R^T R)[a, b] = sum_{r <= b} R[r, a] R[r, b]
             let mut sum = 0.0;
             for r in 0..=b {
-                sum += g[(s + a) * mr + s + r] * g[(s + b) * mr + s + r];
+                sum += rk[a * mk + r] * rk[b * mk + r];
             }
-            chol[b * mk + a] = sum;
+            gram[b * mk + a] = sum;
         }
     }
 }
@@ -595,6 +633,57 @@ mod tests {
         ws
     }
 
+    /// The pivots of constant size (2, 3 and 6 rows) do the generic one's arithmetic: the same
+    /// rank, path and P_k bit for bit, on well conditioned, damped and singular pivots.
+    #[test]
+    fn pivots_of_known_size_equal_the_generic_pivot_bit_for_bit() {
+        let damping = Damping::with_lambda_max(0.07);
+        let mut paths = [0; 3];
+        for mk in [2, 3, 6] {
+            // The last diagonal entry; a zero one flagged dependent (as the Gram–Schmidt flags
+            // it) or not.
+            for (case, (small, flagged)) in [
+                (1.0, false),
+                (0.03, false),
+                (1e-3, false),
+                (0.0, true),
+                (0.0, false),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let r = nalgebra::DMatrix::from_fn(mk, mk, |i, j| {
+                    let v = ((i * 5 + j * 3 + mk + case) as f64 * 0.61).cos();
+                    match (i > j, i == j && i + 1 == mk) {
+                        (true, _) => 0.0,
+                        (false, true) => small,
+                        _ => v + if i == j { 1.5 } else { 0.0 },
+                    }
+                });
+                let s = 1;
+                let (mut fixed, mut generic) =
+                    (workspace_with_pivot(&r, s), workspace_with_pivot(&r, s));
+                if flagged {
+                    fixed.dependent[s + mk - 1] = true;
+                    generic.dependent[s + mk - 1] = true;
+                }
+                let (mut sig_f, mut sig_g) = (vec![0.0; s + mk], vec![0.0; s + mk]);
+                let got = pivot_pinv(&mut fixed, s, mk, &damping, 1e-10, &mut sig_f);
+                let want = block_pinv::<0>(&mut generic, s, mk, &damping, 1e-10, &mut sig_g);
+                assert_eq!(got, want, "mk {mk} case {case}");
+                assert_eq!(sig_f, sig_g);
+                if got.2 {
+                    let (f, g) = (&fixed.pk[..mk * mk], &generic.pk[..mk * mk]);
+                    assert!(f.iter().zip(g).all(|(a, b)| a.to_bits() == b.to_bits()));
+                }
+                paths[usize::from(got.2) + usize::from(got.1)] += 1;
+            }
+        }
+        // Triangular solves (neither P_k nor singular values), P_k by the normal equations,
+        // and P_k by the SVD all occur.
+        assert!(paths.iter().all(|&p| p > 0), "{paths:?}");
+    }
+
     /// Upper triangular pivots with singular values spread from 1 down to `small`, some with
     /// the two smallest clustered: sigma_min by inverse iteration against nalgebra's SVD, and
     /// the damped pseudo-inverse by the normal equations against the Jacobi SVD's, on pivots
@@ -633,7 +722,8 @@ mod tests {
             let r = a.qr().r();
             let s = 1;
             let mut ws = workspace_with_pivot(&r, s);
-            let s_min = nonsingular_sigma_min(&mut ws, s, mk, 1e-10).unwrap();
+            load_pivot(&mut ws, s, mk);
+            let s_min = nonsingular_sigma_min::<0>(&mut ws, mk, 1e-10, &mut false).unwrap();
             let exact = r.clone().svd(false, false).singular_values.min();
             assert!(
                 (s_min - exact).abs() <= 1e-10 * exact,
