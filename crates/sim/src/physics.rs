@@ -836,6 +836,11 @@ impl PhysicsWorld {
         // Recycled contacts keep the distances of their last full update (measured: a stale
         // 8.7 mm while the obstacle moved 5 cm into the link): contact counting needs fresh ones.
         world.integration_parameters.contact_recycling = false;
+        // No CCD: its post-solve check of every body's motion is all it would do here. It acts
+        // on a body moving farther in one step than its CCD thickness (the LWR4's links: the
+        // radii of their cylinders, 6 to 7 cm), 60 m/s at 1 kHz, where the arm's fastest point
+        // moves at a few m/s.
+        world.integration_parameters.max_ccd_substeps = 0;
 
         let arm_groups =
             InteractionGroups::new(ARM_GROUP, OBSTACLE_GROUP, InteractionTestMode::And);
