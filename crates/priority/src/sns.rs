@@ -78,7 +78,6 @@ impl SnsSolution {
 /// `n` variables.
 #[derive(Clone, Debug)]
 pub struct SnsSolver {
-    solver: Solver,
     work: Stack,
     sol: SnsSolution,
     fixed: Vec<Option<f64>>,
@@ -108,17 +107,14 @@ pub struct SnsSolver {
     rtol: f64,
     /// The levels run on the stack of the unbounded solve ([`SnsSolution::unbounded`]).
     known_full: bool,
-    /// How many of the levels' first tasks `solver` holds the factorization of (0: none), with
-    /// the variables of `held_fixed` substituted and the tasks of `held_dropped` zeroed
-    /// ([`SnsSolver::holds`]).
-    held: usize,
-    held_fixed: Vec<bool>,
-    held_dropped: Vec<bool>,
-    /// The unbounded solve's solver: with TPM its factorization also gives every level that
-    /// has nothing saturated, dropped or scaled ([`Solver::resolve`]).
-    fast: Solver,
-    /// Whether [`SnsSolver::last_solve`] is `fast`'s.
-    last_is_fast: bool,
+    /// The priority solvers, by [`Which`]: the unbounded solve's, whose factorization with
+    /// TPM also gives every level's solve that has nothing saturated or dropped
+    /// ([`Solver::resolve`]; shifting the variables by `from` changes only the targets); the
+    /// levels' solves with the saturations of `fixed`; the reachability tests' (nothing
+    /// saturated). Each factorization is kept until the saturations or drops change.
+    held: [Held; 3],
+    /// Whose solution [`SnsSolver::last_solve`] is.
+    last: Which,
     /// A level's targets for `fast`, and the solution of [`SnsSolver::solve_first`].
     rhs: Vec<f64>,
     xs: Vec<f64>,
@@ -128,7 +124,6 @@ impl SnsSolver {
     /// Room for stacks of up to `max_rows` rows in `max_tasks` tasks on `n` variables.
     pub fn new(n: usize, max_rows: usize, max_tasks: usize) -> Self {
         Self {
-            solver: Solver::new(n, max_rows + n, max_tasks + 1).with_residuals(false),
             work: Stack::new(n, max_rows + n, max_tasks + 1),
             sol: SnsSolution {
                 x: vec![0.0; n],
@@ -157,11 +152,8 @@ impl SnsSolver {
             full: Some(Stack::new(n, max_rows + n, max_tasks + 1)),
             rtol: RESIDUAL_RTOL,
             known_full: false,
-            held: 0,
-            held_fixed: vec![false; n],
-            held_dropped: vec![false; max_tasks + 1],
-            fast: Solver::new(n, max_rows + n, max_tasks + 1).with_residuals(false),
-            last_is_fast: false,
+            held: std::array::from_fn(|_| Held::new(n, max_rows, max_tasks)),
+            last: Which::Fast,
             rhs: vec![0.0; max_rows + n],
             xs: vec![0.0; n],
         }
@@ -202,11 +194,7 @@ impl SnsSolver {
     /// (saturated variables substituted, scaled targets, dropped tasks zeroed), whose F and
     /// task states describe the command.
     pub fn last_solve(&self) -> &Solution {
-        if self.last_is_fast {
-            self.fast.solution()
-        } else {
-            self.solver.solution()
-        }
+        self.held[self.last as usize].solver.solution()
     }
 
     /// Solves `stack` with every `x_j` in `[lo[j], hi[j]]` (`lo <= hi`, possibly infinite); a
@@ -299,8 +287,14 @@ impl SnsSolver {
             stack
         };
         // Fast path: the unbounded solution.
-        let x = self.fast.solve(kind, stack, damping)?.x();
-        self.last_is_fast = true;
+        let fast = &mut self.held[Which::Fast as usize];
+        fast.len = if kind == SolverKind::Tpm {
+            stack.len()
+        } else {
+            0
+        };
+        let x = fast.solver.solve(kind, stack, damping)?.x();
+        self.last = Which::Fast;
         self.sol.x.copy_from_slice(x.as_slice());
         self.sol.unbounded.copy_from_slice(x.as_slice());
         if inside(&self.sol.x, lo, hi) {
@@ -361,16 +355,20 @@ impl SnsSolver {
         for j in 0..n {
             self.x_accepted[j] = 0.0_f64.clamp(lo[j], hi[j]);
         }
-        self.held = 0;
+        self.held[Which::Sat as usize].len = 0;
+        self.held[Which::Free as usize].len = 0;
         for k in 0..l {
             self.level(kind, stack, damping, lo, hi, k)?;
         }
         // F and the task states do not depend on the targets: a factorization of the final
         // saturations and drops is the final solve.
-        self.last_is_fast = self.fast_holds(l);
-        if !self.last_is_fast && !self.holds(l) {
-            self.factorize(kind, stack, damping, l, None)?;
-        }
+        self.last = match self.holding(l, true) {
+            Some(which) => which,
+            None => {
+                self.factorize(kind, stack, damping, Which::Sat, l, None)?;
+                Which::Sat
+            }
+        };
         Ok(())
     }
 
@@ -530,7 +528,8 @@ impl SnsSolver {
     /// tasks with the same saturations and drops and the level's targets ([`Solver::resolve`]: the
     /// Gram–Schmidt and the elimination of a stack's first tasks do not depend on the later
     /// ones; scales and substituted values change only the targets): the unbounded solve's
-    /// while nothing is saturated or dropped, else `solver`'s, factorized when they change.
+    /// while nothing is saturated or dropped, else `sat`'s (or `free`'s, unsaturated),
+    /// factorized on the whole stack when they change, so that the later levels reuse it.
     /// Otherwise solved.
     fn solve_first(
         &mut self,
@@ -545,7 +544,7 @@ impl SnsSolver {
             self.saved_fixed.copy_from_slice(&self.fixed);
             self.fixed.fill(None);
         }
-        let result = self.solve_first_as_fixed(kind, stack, damping, len, zero);
+        let result = self.solve_first_as_fixed(kind, stack, damping, len, zero, unsaturated);
         if unsaturated {
             self.fixed.copy_from_slice(&self.saved_fixed);
         }
@@ -560,71 +559,55 @@ impl SnsSolver {
         damping: &Damping,
         len: usize,
         zero: Option<usize>,
+        unsaturated: bool,
     ) -> Result<(), PriorityError> {
         // Siciliano–Slotine has no factorization to replay.
-        let tpm = kind == SolverKind::Tpm;
-        let fast = tpm && self.fast_holds(stack.len());
-        let held = fast || (tpm && self.holds(len));
-        if !held {
-            self.factorize(kind, stack, damping, len, zero)?;
-            let x = self.solver.solution().x();
+        if kind != SolverKind::Tpm {
+            self.factorize(kind, stack, damping, Which::Sat, len, zero)?;
+            let x = self.held[Which::Sat as usize].solver.solution().x();
             self.xs.copy_from_slice(x.as_slice());
             return Ok(());
         }
-        let rows = self.targets(stack, len, zero);
-        let solver = if fast {
-            &mut self.fast
-        } else {
-            &mut self.solver
+        let which = match self.holding(len, false) {
+            Some(which) => which,
+            None => {
+                let which = if unsaturated { Which::Free } else { Which::Sat };
+                self.factorize(kind, stack, damping, which, stack.len(), None)?;
+                which
+            }
         };
-        let x = solver.resolve(&self.rhs[..rows], len);
+        let rows = self.targets(stack, len, zero);
+        let x = self.held[which as usize]
+            .solver
+            .resolve(&self.rhs[..rows], len);
         self.xs.copy_from_slice(x);
         Ok(())
     }
 
-    /// Whether `fast` holds the factorization that [`SnsSolver::holds`] asks for: nothing
-    /// saturated and nothing dropped, on the unbounded solve's stack.
-    fn fast_holds(&self, l: usize) -> bool {
-        self.known_full
-            && !self.dropped[..l].iter().any(|&d| d)
-            && self.fixed.iter().all(Option::is_none)
-    }
-
-    /// Whether `solver` holds the factorization of (at least) the first `len` tasks with the
+    /// A solver that holds the factorization of (at least) the first `len` tasks with the
     /// saturations of `fixed` and the drops of `dropped`.
-    fn holds(&self, len: usize) -> bool {
-        self.held >= len
-            && self.held_dropped[..len] == self.dropped[..len]
-            && self
-                .held_fixed
-                .iter()
-                .zip(&self.fixed)
-                .all(|(&h, f)| h == f.is_some())
+    fn holding(&self, len: usize, exactly: bool) -> Option<Which> {
+        [Which::Fast, Which::Sat, Which::Free]
+            .into_iter()
+            .find(|&w| self.held[w as usize].holds(len, &self.fixed, &self.dropped, exactly))
     }
 
-    /// Records `fixed` and `dropped` as what `solver` holds for the first `len` tasks; `len`.
-    fn note_held(&mut self, len: usize) -> usize {
-        for (h, f) in self.held_fixed.iter_mut().zip(&self.fixed) {
-            *h = f.is_some();
-        }
-        self.held_dropped[..len].copy_from_slice(&self.dropped[..len]);
-        len
-    }
-
-    /// `solver` solves [`SnsSolver::build`]'s stack (its factorization: the first `len` tasks
+    /// `which` solves [`SnsSolver::build`]'s stack (its factorization: the first `len` tasks
     /// with the saturations of `fixed` and the drops).
     fn factorize(
         &mut self,
         kind: SolverKind,
         stack: &Stack,
         damping: &Damping,
+        which: Which,
         len: usize,
         zero: Option<usize>,
     ) -> Result<(), PriorityError> {
         self.build(stack, len, zero);
-        self.solver.solve(kind, &self.work, damping)?;
+        let held = &mut self.held[which as usize];
+        held.solver.solve(kind, &self.work, damping)?;
+        held.note(len, &self.fixed, &self.dropped);
         self.sol.solves += 1;
-        self.held = self.note_held(len);
         Ok(())
     }
 
@@ -698,6 +681,61 @@ impl SnsSolver {
             sum += e * e;
         }
         sum.sqrt()
+    }
+}
+
+/// One of [`SnsSolver`]'s priority solvers (an index of its `held`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Which {
+    Fast,
+    Sat,
+    Free,
+}
+
+/// A priority solver and what its factorization is of: the first `len` tasks of the levels'
+/// stack (0: none), with the variables of `fixed` substituted and the tasks of `dropped`
+/// zeroed.
+#[derive(Clone, Debug)]
+struct Held {
+    solver: Solver,
+    len: usize,
+    fixed: Vec<bool>,
+    dropped: Vec<bool>,
+}
+
+impl Held {
+    fn new(n: usize, max_rows: usize, max_tasks: usize) -> Self {
+        Self {
+            solver: Solver::new(n, max_rows + n, max_tasks + 1).with_residuals(false),
+            len: 0,
+            fixed: vec![false; n],
+            dropped: vec![false; max_tasks + 1],
+        }
+    }
+
+    /// Whether this factorization gives the first `len` tasks with `fixed` and `dropped`. With
+    /// `exactly` false, a one-row task of rank 0 here counts as dropped too: its row is dependent,
+    /// so its Gram–Schmidt column and its pivot are zero, as a zeroed row's are, and every
+    /// other task's blocks and x are the same.
+    fn holds(&self, len: usize, fixed: &[Option<f64>], dropped: &[bool], exactly: bool) -> bool {
+        let sol = self.solver.solution();
+        self.len >= len
+            && self.fixed.iter().zip(fixed).all(|(&h, f)| h == f.is_some())
+            && (0..len).all(|i| {
+                self.dropped[i] == dropped[i]
+                    || (!exactly
+                        && dropped[i]
+                        && sol.starts[i + 1] - sol.starts[i] == 1
+                        && sol.ranks[i] == 0)
+            })
+    }
+
+    fn note(&mut self, len: usize, fixed: &[Option<f64>], dropped: &[bool]) {
+        self.len = len;
+        for (h, f) in self.fixed.iter_mut().zip(fixed) {
+            *h = f.is_some();
+        }
+        self.dropped[..len].copy_from_slice(&dropped[..len]);
     }
 }
 

@@ -178,3 +178,82 @@ fn random_stacks_stay_in_the_box_and_keep_the_higher_tasks() {
         }
     }
 }
+
+/// Stacks shaped like the whole-arm tick's (a 3-row task, a 1-row task, then more 1-row tasks
+/// than the variables leave room for, so the lowest ones are dependent), solved from a point
+/// inside a tight box: the TPM route, which replays held factorizations across levels
+/// (a one-row task of rank 0 counting as dropped), gives the x, scales and saturations of
+/// Siciliano–Slotine, which solves every level from scratch, in fewer factorizations.
+#[test]
+fn the_levels_replayed_from_held_factorizations_match_a_fresh_solve_each_level() {
+    let mut rng = Rng::new(29);
+    let n = 7;
+    let (mut tpm_solves, mut ss_solves, mut drops, mut saturations, mut cases) = (0, 0, 0, 0, 0);
+    let mut agree = 0;
+    for _ in 0..500 {
+        let ones = 4 + rng.below(5);
+        let mut stack = Stack::new(n, 4 + ones, 2 + ones);
+        for d in [3, 1].into_iter().chain(std::iter::repeat_n(1, ones)) {
+            let a = DMatrix::from_fn(d, n, |_, _| rng.normal());
+            let b: Vec<f64> = (0..d).map(|_| 0.5 * rng.normal()).collect();
+            stack.push(a.as_view(), &b).unwrap();
+        }
+        let from: Vec<f64> = (0..n).map(|_| 0.2 * rng.normal()).collect();
+        let lo: Vec<f64> = from
+            .iter()
+            .map(|f| f - 0.05 - 0.3 * rng.uniform())
+            .collect();
+        let hi: Vec<f64> = from
+            .iter()
+            .map(|f| f + 0.05 + 0.3 * rng.uniform())
+            .collect();
+        let run = |kind| {
+            let mut sns = SnsSolver::new(n, stack.rows(), stack.len());
+            sns.solve_from(kind, &stack, &Damping::none(), &lo, &hi, Some(&from))
+                .unwrap()
+                .clone()
+        };
+        let (tpm, ss) = (run(SolverKind::Tpm), run(SolverKind::SicilianoSlotine));
+        if tpm.solves() == 1 {
+            continue;
+        }
+        cases += 1;
+        tpm_solves += tpm.solves();
+        ss_solves += ss.solves();
+        drops += tpm.scales().iter().filter(|&&s| s == 0.0).count();
+        saturations += tpm.saturated().iter().filter(|&&s| s).count();
+        for j in 0..n {
+            assert!(
+                tpm.x()[j] >= lo[j] && tpm.x()[j] <= hi[j],
+                "outside the box"
+            );
+        }
+        let same = tpm.saturated() == ss.saturated()
+            && tpm
+                .scales()
+                .iter()
+                .zip(ss.scales())
+                .all(|(a, b)| (a - b).abs() <= 1e-9)
+            && tpm
+                .x()
+                .iter()
+                .zip(ss.x())
+                .all(|(a, b)| (a - b).abs() <= 1e-9);
+        agree += usize::from(same);
+    }
+    eprintln!(
+        "{cases} stacks reach the box: {drops} drops, {saturations} saturations; \
+         {tpm_solves} TPM factorizations, {ss_solves} SS solves; {agree} agree"
+    );
+    assert!(
+        cases > 300 && drops > 100 && saturations > 300,
+        "too few cases exercise SNS"
+    );
+    // Decisions at a tie (a variable at its bound by rounding) may part the two routes.
+    assert!(agree * 100 >= cases * 99, "only {agree} of {cases} agree");
+    // Measured: 7,232 against 14,169 (11,782 when each level factorized its own tasks).
+    assert!(
+        tpm_solves * 3 < ss_solves * 2,
+        "{tpm_solves} against {ss_solves}"
+    );
+}
