@@ -117,8 +117,6 @@ pub(crate) struct Workspace {
     pub v: Vec<f64>,
     /// TPM: damped pseudo-inverse of the current pivot block (m_k x m_k, ld m_k).
     pub pk: Vec<f64>,
-    /// TPM: copy of the blocks above the current pivot (ld max_rows).
-    pub c: Vec<f64>,
     /// TPM, kept for [`Solver::resolve`]: each task's `G_ik` (i < k) as it stood before step
     /// k (ld max_rows), and its pivot: `R_kk` (ld max_rows) where `triangular[s_k]`, else
     /// `P_k` (ld m_k) from offset `s_k max_rows`.
@@ -169,7 +167,6 @@ impl Solver {
             blk: vec![0.0; big * mr],
             v: vec![0.0; mr * mr],
             pk: vec![0.0; mr * mr],
-            c: vec![0.0; mr * mr],
             above: vec![0.0; mr * mr],
             pivots: vec![0.0; mr * mr],
             triangular: vec![false; mr],

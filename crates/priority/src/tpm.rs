@@ -76,6 +76,23 @@ pub(crate) fn resolve(
     rows: usize,
     x: &mut [f64],
 ) {
+    match n {
+        6 => resolve_of::<6>(ws, starts, n, b, rows, x),
+        7 => resolve_of::<7>(ws, starts, n, b, rows, x),
+        _ => resolve_of::<0>(ws, starts, n, b, rows, x),
+    }
+}
+
+/// [`resolve`] with `N` = n when it is known at compile time, 0 when it is not.
+fn resolve_of<const N: usize>(
+    ws: &mut Workspace,
+    starts: &[usize],
+    n: usize,
+    b: &[f64],
+    rows: usize,
+    x: &mut [f64],
+) {
+    let n = if N > 0 { N } else { n };
     let mr = ws.mr;
     for k in starts.windows(2).take_while(|r| r[0] < rows) {
         let (s, mk) = (k[0], k[1] - k[0]);
@@ -88,6 +105,9 @@ pub(crate) fn resolve(
                 let ra = &ws.pivots[(s + a) * mr + s..(s + a) * mr + s + a + 1];
                 ws.w[s + a] = (ws.t1[a] - dot(&ra[..a], &ws.w[s..s + a])) / ra[a];
             }
+        } else if mk == 1 {
+            // dot of one term: -0.0 + p t = p t.
+            ws.w[s] = ws.pivots[s * mr] * ws.t1[0];
         } else {
             let pk = &ws.pivots[s * mr..s * mr + mk * mk];
             for a in 0..mk {
@@ -95,11 +115,13 @@ pub(crate) fn resolve(
             }
         }
     }
+    let x = &mut x[..n];
     x.fill(0.0);
-    for (&wi, qi) in ws.w[..rows].iter().zip(ws.q.chunks_exact(n)) {
+    for (i, &wi) in ws.w[..rows].iter().enumerate() {
         if wi != 0.0 {
-            for (xc, qc) in x.iter_mut().zip(qi) {
-                *xc += wi * qc;
+            let qi = &ws.q[i * n..i * n + n];
+            for k in 0..n {
+                x[k] += wi * qi[k];
             }
         }
     }
@@ -117,38 +139,37 @@ fn qr<const N: usize>(stack: &Stack, cut: f64, ws: &mut Workspace) {
     let mr = ws.mr;
     let (a, _) = stack.raw();
     let lda = stack.max_rows();
-    for (c, a_col) in a.chunks_exact(lda).take(n).enumerate() {
-        for (q_col, &v) in ws.q.chunks_exact_mut(n).zip(&a_col[..m]) {
-            q_col[c] = v;
+    let q = &mut ws.q[..m * n];
+    for (i, qi) in q.chunks_exact_mut(n).enumerate() {
+        for (c, v) in qi.iter_mut().enumerate() {
+            *v = a[c * lda + i];
         }
     }
+    let cut2 = cut * cut;
     for i in 0..m {
         let rcol = &mut ws.g[i * mr..i * mr + m];
-        rcol.fill(0.0);
-        let (done, rest) = ws.q.split_at_mut(i * n);
+        let (done, rest) = q.split_at_mut(i * n);
         let qi = &mut rest[..n];
         // Squared norms: rows of A have finite squared norms (checked), so these cannot
         // overflow, and one square root per column is left.
-        let cut2 = cut * cut;
-        let mut before = dot(qi, qi);
+        let mut before = dot_of::<N>(qi, qi);
         let mut after = before;
+        rcol.fill(0.0);
         if i > 0 && before > cut2 {
+            let coef = &mut ws.t1[..i];
             for _pass in 0..2 {
                 // Classical Gram–Schmidt: all coefficients from the same v (independent dot
                 // products), then one update. Dependent q_j are zero and drop out.
-                let coef = &mut ws.t1[..i];
-                for (c, qj) in coef.iter_mut().zip(done.chunks_exact(n)) {
-                    *c = dot(qj, qi);
+                for (j, c) in coef.iter_mut().enumerate() {
+                    *c = dot_of::<N>(&done[j * n..], qi);
                 }
-                for ((&c, qj), r) in coef.iter().zip(done.chunks_exact(n)).zip(rcol.iter_mut()) {
+                for (j, &c) in coef.iter().enumerate() {
                     if c != 0.0 {
-                        for (v, q) in qi.iter_mut().zip(qj) {
-                            *v -= c * q;
-                        }
-                        *r += c;
+                        axpy_of::<N>(qi, c, &done[j * n..]);
+                        rcol[j] += c;
                     }
                 }
-                after = dot(qi, qi);
+                after = dot_of::<N>(qi, qi);
                 // A second pass only lowers the norm: a column at or below `cut` is dependent.
                 if after > REORTHOGONALIZE * REORTHOGONALIZE * before || after <= cut2 {
                     break;
@@ -196,6 +217,8 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
                 let at = (s + a) * mr + s..(s + a) * mr + s + a + 1;
                 ws.pivots[at.clone()].copy_from_slice(&ws.g[at]);
             }
+        } else if mk == 1 {
+            ws.pivots[s * mr] = ws.pk[0];
         } else {
             ws.pivots[s * mr..s * mr + mk * mk].copy_from_slice(&ws.pk[..mk * mk]);
         }
@@ -239,18 +262,17 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
             }
         }
 
-        // Rows above: G[0..s, c] -= C G[s..s+mk, c] with C = G[0..s, s..s+mk] (a copy).
+        // Rows above: G[0..s, c] -= C G[s..s+mk, c] with C = G[0..s, s..s+mk] as it stood
+        // before this step: the copy of G_ik kept above.
         if s > 0 {
-            for j in 0..mk {
-                ws.c[j * mr..j * mr + s].copy_from_slice(&ws.g[(s + j) * mr..(s + j) * mr + s]);
-            }
             for c in s..m {
                 let col = &mut ws.g[c * mr..c * mr + m];
                 let (above, pivot) = col.split_at_mut(s);
                 for j in 0..mk {
                     let gjc = pivot[j];
                     if gjc != 0.0 {
-                        for (g, cc) in above.iter_mut().zip(&ws.c[j * mr..j * mr + s]) {
+                        let cj = &ws.above[(s + j) * mr..(s + j) * mr + s];
+                        for (g, cc) in above.iter_mut().zip(cj) {
                             *g -= cc * gjc;
                         }
                     }
@@ -573,6 +595,32 @@ fn gram<const M: usize>(rk: &[f64], mk: usize, gram: &mut [f64]) {
 #[inline]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// [`dot`] of the first `N` entries when `N > 0` (a loop of constant length, the same sum in
+/// the same order: `Sum` for f64 folds from -0.0), else of the shorter slice.
+#[inline(always)]
+fn dot_of<const N: usize>(a: &[f64], b: &[f64]) -> f64 {
+    if N > 0 {
+        let (a, b) = (&a[..N], &b[..N]);
+        let mut sum = -0.0;
+        for k in 0..N {
+            sum += a[k] * b[k];
+        }
+        sum
+    } else {
+        dot(a, b)
+    }
+}
+
+/// `y -= c x` over the first `N` entries when `N > 0`, else over y.
+#[inline(always)]
+fn axpy_of<const N: usize>(y: &mut [f64], c: f64, x: &[f64]) {
+    let len = if N > 0 { N } else { y.len() };
+    let (y, x) = (&mut y[..len], &x[..len]);
+    for k in 0..len {
+        y[k] -= c * x[k];
+    }
 }
 
 #[cfg(test)]
