@@ -128,7 +128,9 @@ impl SnsSolver {
     /// Room for stacks of up to `max_rows` rows in `max_tasks` tasks on `n` variables.
     pub fn new(n: usize, max_rows: usize, max_tasks: usize) -> Self {
         Self {
-            solver: Solver::new(n, max_rows + n, max_tasks + 1).with_residuals(false),
+            solver: Solver::new(n, max_rows + n, max_tasks + 1)
+                .with_residuals(false)
+                .with_f(false),
             work: Stack::new(n, max_rows + n, max_tasks + 1),
             sol: SnsSolution {
                 x: vec![0.0; n],
@@ -160,7 +162,9 @@ impl SnsSolver {
             held: 0,
             held_fixed: vec![false; n],
             held_dropped: vec![false; max_tasks + 1],
-            fast: Solver::new(n, max_rows + n, max_tasks + 1).with_residuals(false),
+            fast: Solver::new(n, max_rows + n, max_tasks + 1)
+                .with_residuals(false)
+                .with_f(false),
             last_is_fast: false,
             rhs: vec![0.0; max_rows + n],
             xs: vec![0.0; n],
@@ -269,6 +273,12 @@ impl SnsSolver {
         let result = self.solve_full(kind, stack, &mut full, damping, lo, hi, from);
         self.full = Some(full);
         result?;
+        // F only for the solve that describes the command.
+        if self.last_is_fast {
+            self.fast.finish_f();
+        } else {
+            self.solver.finish_f();
+        }
         Ok(&self.sol)
     }
 

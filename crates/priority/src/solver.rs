@@ -145,6 +145,9 @@ pub struct Solver {
     max_tasks: usize,
     rank_rtol: f64,
     residuals: bool,
+    f_on: bool,
+    /// A TPM solve whose F is not formed yet ([`Solver::with_f`]).
+    f_pending: bool,
     pub(crate) ws: Workspace,
     pub(crate) sol: Solution,
 }
@@ -198,6 +201,8 @@ impl Solver {
             max_tasks,
             rank_rtol: RANK_RTOL,
             residuals: true,
+            f_on: true,
+            f_pending: false,
             ws,
             sol,
         }
@@ -215,6 +220,21 @@ impl Solver {
     pub fn with_residuals(mut self, on: bool) -> Solver {
         self.residuals = on;
         self
+    }
+
+    /// Whether [`Solver::solve`] forms F (default true). A caller that solves many stacks and
+    /// reports the F of few skips the m x m copy and asks for it with [`Solver::finish_f`].
+    pub(crate) fn with_f(mut self, on: bool) -> Solver {
+        self.f_on = on;
+        self
+    }
+
+    /// Forms the F of the last solve if [`Solver::with_f`]`(false)` skipped it (TPM only).
+    pub(crate) fn finish_f(&mut self) {
+        if std::mem::take(&mut self.f_pending) {
+            crate::tpm::fill_f(&self.ws, &mut self.sol);
+            self.sol.has_f = true;
+        }
     }
 
     /// The last solution.
@@ -252,7 +272,12 @@ impl Solver {
                 crate::ss::solve_pinv(stack, damping, cut, &mut self.ws, sol);
             }
         }
-        sol.has_f = kind == SolverKind::Tpm;
+        let tpm = kind == SolverKind::Tpm;
+        if tpm && self.f_on {
+            crate::tpm::fill_f(&self.ws, sol);
+        }
+        sol.has_f = tpm && self.f_on;
+        self.f_pending = tpm && !self.f_on;
         if self.residuals {
             residuals(stack, sol, &mut self.ws.t1);
         } else {

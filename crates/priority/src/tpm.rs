@@ -48,8 +48,12 @@ pub(crate) fn solve(
     // x = Q E^T b
     let (_, b) = stack.raw();
     resolve(ws, &sol.starts, n, &b[..m], m, sol.x.as_mut_slice());
-    // F = G^T
-    let mr = ws.mr;
+}
+
+/// F = G^T of the last [`solve`] into `sol.f`, from G in `ws.g` (which only the next solve
+/// overwrites).
+pub(crate) fn fill_f(ws: &Workspace, sol: &mut Solution) {
+    let (m, mr) = (sol.m, ws.mr);
     for (c, f_col) in sol
         .f
         .as_mut_slice()
