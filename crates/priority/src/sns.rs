@@ -257,6 +257,8 @@ impl SnsSolver {
         let result = self.solve_full(kind, stack, &mut full, damping, lo, hi, from);
         self.full = Some(full);
         result?;
+        // F only for the solve that describes the command.
+        self.held[self.last as usize].solver.finish_f();
         Ok(&self.sol)
     }
 
@@ -706,7 +708,9 @@ struct Held {
 impl Held {
     fn new(n: usize, max_rows: usize, max_tasks: usize) -> Self {
         Self {
-            solver: Solver::new(n, max_rows + n, max_tasks + 1).with_residuals(false),
+            solver: Solver::new(n, max_rows + n, max_tasks + 1)
+                .with_residuals(false)
+                .with_f(false),
             len: 0,
             fixed: vec![false; n],
             dropped: vec![false; max_tasks + 1],
