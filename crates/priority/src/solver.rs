@@ -117,8 +117,6 @@ pub(crate) struct Workspace {
     pub v: Vec<f64>,
     /// TPM: damped pseudo-inverse of the current pivot block (m_k x m_k, ld m_k).
     pub pk: Vec<f64>,
-    /// TPM: copy of the blocks above the current pivot (ld max_rows).
-    pub c: Vec<f64>,
     /// TPM, kept for [`Solver::resolve`]: each task's `G_ik` (i < k) as it stood before step
     /// k (ld max_rows), and its pivot: `R_kk` (ld max_rows) where `triangular[s_k]`, else
     /// `P_k` (ld m_k) from offset `s_k max_rows`.
@@ -147,6 +145,9 @@ pub struct Solver {
     max_tasks: usize,
     rank_rtol: f64,
     residuals: bool,
+    f_on: bool,
+    /// A TPM solve whose F is not formed yet ([`Solver::with_f`]).
+    f_pending: bool,
     pub(crate) ws: Workspace,
     pub(crate) sol: Solution,
 }
@@ -169,7 +170,6 @@ impl Solver {
             blk: vec![0.0; big * mr],
             v: vec![0.0; mr * mr],
             pk: vec![0.0; mr * mr],
-            c: vec![0.0; mr * mr],
             above: vec![0.0; mr * mr],
             pivots: vec![0.0; mr * mr],
             triangular: vec![false; mr],
@@ -201,6 +201,8 @@ impl Solver {
             max_tasks,
             rank_rtol: RANK_RTOL,
             residuals: true,
+            f_on: true,
+            f_pending: false,
             ws,
             sol,
         }
@@ -218,6 +220,21 @@ impl Solver {
     pub fn with_residuals(mut self, on: bool) -> Solver {
         self.residuals = on;
         self
+    }
+
+    /// Whether [`Solver::solve`] forms F (default true). A caller that solves many stacks and
+    /// reports the F of few skips the m x m copy and asks for it with [`Solver::finish_f`].
+    pub(crate) fn with_f(mut self, on: bool) -> Solver {
+        self.f_on = on;
+        self
+    }
+
+    /// Forms the F of the last solve if [`Solver::with_f`]`(false)` skipped it (TPM only).
+    pub(crate) fn finish_f(&mut self) {
+        if std::mem::take(&mut self.f_pending) {
+            crate::tpm::fill_f(&self.ws, &mut self.sol);
+            self.sol.has_f = true;
+        }
     }
 
     /// The last solution.
@@ -255,7 +272,12 @@ impl Solver {
                 crate::ss::solve_pinv(stack, damping, cut, &mut self.ws, sol);
             }
         }
-        sol.has_f = kind == SolverKind::Tpm;
+        let tpm = kind == SolverKind::Tpm;
+        if tpm && self.f_on {
+            crate::tpm::fill_f(&self.ws, sol);
+        }
+        sol.has_f = tpm && self.f_on;
+        self.f_pending = tpm && !self.f_on;
         if self.residuals {
             residuals(stack, sol, &mut self.ws.t1);
         } else {
