@@ -340,9 +340,12 @@ impl Solver {
             return Err(PriorityError::NonFiniteTarget { task, row });
         }
         // Squared row norms, column by column; a non-finite entry makes its row's sum NaN/inf.
+        // (The first column's squares are its sums from zero: 0 + v^2 = v^2.)
         let norms = &mut self.ws.t2[..m];
-        norms.fill(0.0);
-        for c in 0..self.n {
+        for (s, v) in norms.iter_mut().zip(&a[..m]) {
+            *s = v * v;
+        }
+        for c in 1..self.n {
             for (s, v) in norms.iter_mut().zip(&a[c * ld..c * ld + m]) {
                 *s += v * v;
             }
