@@ -11,7 +11,7 @@ use control::{ObstacleShape, SinkError, TickSink};
 use foxglove::Encode;
 use foxglove::schemas::{
     FrameTransform, FrameTransforms, JointState, JointStates, Quaternion, SceneEntity, SceneUpdate,
-    Timestamp, Vector3,
+    SpherePrimitive, Timestamp, Vector3,
 };
 use kinematics::text::io_message;
 use kinematics::{Chain, FrameId, Robot};
@@ -73,8 +73,9 @@ pub struct RecordOptions {
     /// zstd worker threads; 0 compresses on the caller's thread. Part of the output's
     /// determinism: the same value gives the same bytes.
     pub compression_threads: u32,
-    /// Write and compress on a thread of the recorder's own, so `log_tick` only encodes. The
-    /// bytes written are the same either way.
+    /// Encode, write and compress on a thread of the recorder's own, so `log_tick` only fills
+    /// the tick's messages (into batches recycled between the two threads). The bytes written
+    /// are the same either way.
     pub background: bool,
 }
 
@@ -441,14 +442,15 @@ impl Out {
         Ok(())
     }
 
-    /// Writes a tick's messages in order.
-    fn write_batch(&mut self, batch: &Batch) -> Result<(), RecordError> {
-        let mut start = 0;
-        for &(channel, log_time, end) in &batch.messages {
-            self.write_message(channel, log_time, &batch.data[start..end])?;
-            start = end;
-        }
-        Ok(())
+    /// Encodes and writes one tick's messages, in the order of the per-tick topics.
+    fn write_tick(&mut self, ch: &Channels, ns: u64, m: &Messages) -> Result<(), RecordError> {
+        self.log(ch.tf, TOPIC_TF, &m.tf, ns)?;
+        self.log(ch.joint_states, TOPIC_JOINT_STATES, &m.joint_states, ns)?;
+        self.log(ch.command, TOPIC_COMMAND, &m.command, ns)?;
+        self.log(ch.tasks, TOPIC_TASKS, &m.tasks, ns)?;
+        self.log(ch.distances, TOPIC_DISTANCES, &m.distances, ns)?;
+        self.log(ch.priority, TOPIC_PRIORITY, &m.priority, ns)?;
+        self.log(ch.desired, TOPIC_DESIRED, &m.desired, ns)
     }
 
     fn metadata(
@@ -465,34 +467,23 @@ impl Out {
     }
 }
 
-/// Encoded messages of one or more ticks, back to back: (channel, log time, end offset in `data`).
+/// Ticks for the writer thread: each tick's log time and messages, filled on the caller's
+/// thread and encoded on the writer's. The batches go back and forth between the two, so their
+/// messages are reused like the recorder's own.
 struct Batch {
-    data: Vec<u8>,
-    messages: Vec<(u16, u64, usize)>,
+    ticks: Vec<(u64, Messages)>,
+    len: usize,
 }
 
 impl Batch {
-    fn new() -> Batch {
+    fn new(template: &Messages) -> Batch {
         Batch {
-            data: Vec::with_capacity(1 << 16),
-            messages: Vec::with_capacity(BATCH_TICKS * PER_TICK_TOPICS),
+            ticks: vec![(0, template.clone()); BATCH_TICKS],
+            len: 0,
         }
-    }
-
-    fn clear(&mut self) {
-        self.data.clear();
-        self.messages.clear();
-    }
-
-    fn push<T: prost::Message>(&mut self, channel: u16, log_time: u64, msg: &T) {
-        msg.encode(&mut self.data)
-            .expect("a Vec grows to any protobuf message");
-        self.messages.push((channel, log_time, self.data.len()));
     }
 }
 
-/// Messages logged per tick.
-const PER_TICK_TOPICS: usize = 7;
 /// Ticks handed to the writer thread at once (one wake-up per batch, not per tick).
 const BATCH_TICKS: usize = 16;
 /// Batches queued for the writer thread before `log_tick` waits for it.
@@ -511,7 +502,7 @@ enum Sink {
 }
 
 impl Sink {
-    fn spawn(mut out: Out) -> Result<Sink, RecordError> {
+    fn spawn(mut out: Out, channels: Channels) -> Result<Sink, RecordError> {
         let path = out.path.clone();
         let (full, full_rx) = mpsc::sync_channel::<Batch>(QUEUE_BATCHES);
         let (free_tx, free) = mpsc::sync_channel::<Batch>(QUEUE_BATCHES + 2);
@@ -523,7 +514,9 @@ impl Sink {
                 let mut result = Ok(());
                 for batch in full_rx {
                     if result.is_ok() {
-                        result = out.write_batch(&batch);
+                        result = batch.ticks[..batch.len]
+                            .iter()
+                            .try_for_each(|(ns, m)| out.write_tick(&channels, *ns, m));
                         flag.store(result.is_err(), Ordering::Release);
                     }
                     // The receiver may be gone (recorder finishing); the batch is then freed.
@@ -575,6 +568,7 @@ fn bounded_solve<'a>(m: &'a mut Messages, rec: &control::TickRecord) -> &'a mut 
 }
 
 /// MCAP channel ids of the per-tick topics.
+#[derive(Clone, Copy)]
 struct Channels {
     tf: u16,
     joint_states: u16,
@@ -587,6 +581,7 @@ struct Channels {
 
 /// The per-tick messages, built once and updated in place (no allocation per tick once the
 /// stack has reached its largest size).
+#[derive(Clone, Default)]
 struct Messages {
     tf: FrameTransforms,
     joint_states: JointStates,
@@ -604,9 +599,14 @@ pub struct Recorder {
     path: PathBuf,
     /// `None` only while finishing.
     sink: Option<Sink>,
+    /// The ticks filled for the writer thread (background sink only).
     batch: Batch,
     channels: Channels,
+    /// The messages of the inline sink; the template of the background sink's batches.
     msgs: Messages,
+    /// The desired point's sphere of the last tick: `place_desired` keeps it when a tick has no
+    /// desired point, and the background sink's batches are filled out of order.
+    last_desired: SpherePrimitive,
     frames: Vec<FrameId>,
     /// The chain's base is itself named `world`: no world -> world transform.
     root_is_world: bool,
@@ -880,15 +880,16 @@ impl Recorder {
         );
 
         let sink = if options.background {
-            Sink::spawn(out)?
+            Sink::spawn(out, channels)?
         } else {
             Sink::Inline(Box::new(out))
         };
         Ok(Recorder {
             path: path.to_path_buf(),
             sink: Some(sink),
-            batch: Batch::new(),
+            batch: Batch::new(&msgs),
             channels,
+            last_desired: msgs.desired.entities[0].spheres[0],
             msgs,
             frames,
             root_is_world,
@@ -902,10 +903,10 @@ impl Recorder {
         })
     }
 
-    /// `/tf` at this tick (the layout of [`tf_layout`]).
-    fn fill_tf(&mut self, tick: &TickFrame, stamp: Timestamp) {
+    /// `/tf` at this tick in `tf` (the layout of [`tf_layout`]).
+    fn fill_tf(&self, tf: &mut FrameTransforms, tick: &TickFrame, stamp: Timestamp) {
         let skip = usize::from(self.root_is_world);
-        let transforms = &mut self.msgs.tf.transforms;
+        let transforms = &mut tf.transforms;
         let (links, rest) = transforms.split_at_mut(self.frames.len() - skip);
         let (branches, obstacles) = rest.split_at_mut(self.branches.len());
         let mut parent_world = Isometry3::identity();
@@ -950,11 +951,39 @@ impl Recorder {
         )?;
         self.last_t = Some(tick.t);
         let stamp = timestamp(ns);
-        self.fill_tf(tick, stamp);
-        let m = bounded_solve(&mut self.msgs, rec);
-        let ch = &self.channels;
-        self.batch.push(ch.tf, ns, &m.tf);
+        // The inline sink's messages, or the next free slot of the background sink's batch.
+        let mut m = match &self.sink {
+            Some(Sink::Background { .. }) => {
+                let slot = &mut self.batch.ticks[self.batch.len];
+                slot.0 = ns;
+                std::mem::take(&mut slot.1)
+            }
+            _ => std::mem::take(&mut self.msgs),
+        };
+        self.fill(&mut m, tick, stamp);
+        let written = match self.sink.as_mut() {
+            None => Err(RecordError::Closed),
+            Some(Sink::Inline(out)) => out.write_tick(&self.channels, ns, &m),
+            Some(Sink::Background { .. }) => Ok(()),
+        };
+        match &self.sink {
+            Some(Sink::Background { .. }) => {
+                self.batch.ticks[self.batch.len].1 = m;
+                self.batch.len += 1;
+            }
+            _ => self.msgs = m,
+        }
+        written?;
+        self.submit(false)?;
+        self.ticks += 1;
+        Ok(())
+    }
 
+    /// Every per-tick message of `m` at this tick.
+    fn fill(&mut self, m: &mut Messages, tick: &TickFrame, stamp: Timestamp) {
+        let rec = tick.record;
+        self.fill_tf(&mut m.tf, tick, stamp);
+        let m = bounded_solve(m, rec);
         m.joint_states.timestamp = Some(stamp);
         for ((j, &q), &v) in m
             .joint_states
@@ -966,49 +995,33 @@ impl Recorder {
             j.position = Some(q);
             j.velocity = Some(v);
         }
-        self.batch.push(ch.joint_states, ns, &m.joint_states);
-
         fill_command(&mut m.command, tick, stamp);
-        self.batch.push(ch.command, ns, &m.command);
-
         fill_tasks(&mut m.tasks, stamp, &rec.tasks);
-        self.batch.push(ch.tasks, ns, &m.tasks);
-
         fill_distances(&mut m.distances, rec, &self.obstacle_names, stamp);
-        self.batch.push(ch.distances, ns, &m.distances);
-
         fill_priority(&mut m.priority, rec, stamp);
-        self.batch.push(ch.priority, ns, &m.priority);
-
-        place_desired(&mut m.desired.entities[0], stamp, &rec.tasks);
-        self.batch.push(ch.desired, ns, &m.desired);
-
-        self.submit(false)?;
-        self.ticks += 1;
-        Ok(())
+        let desired = &mut m.desired.entities[0];
+        desired.spheres[0] = self.last_desired;
+        place_desired(desired, stamp, &rec.tasks);
+        self.last_desired = desired.spheres[0];
     }
 
-    /// Writes the current batch; or, once it holds [`BATCH_TICKS`] ticks (or when `flush`),
-    /// queues it for the writer thread, waiting while the queue is full. A write error of the
-    /// thread is returned by a later tick.
+    /// Once the batch holds [`BATCH_TICKS`] ticks (or when `flush`), queues it for the writer
+    /// thread, waiting while the queue is full (the inline sink has written its tick already).
+    /// A write error of the thread is returned by a later tick.
     fn submit(&mut self, flush: bool) -> Result<(), RecordError> {
         match self.sink.as_mut() {
             None => return Err(RecordError::Closed),
-            Some(Sink::Inline(out)) => {
-                let result = out.write_batch(&self.batch);
-                self.batch.clear();
-                return result;
-            }
+            Some(Sink::Inline(_)) => return Ok(()),
             Some(Sink::Background {
                 full, free, failed, ..
             }) => {
                 if !failed.load(Ordering::Acquire) {
-                    let len = self.batch.messages.len();
-                    if len == 0 || (!flush && len < BATCH_TICKS * PER_TICK_TOPICS) {
+                    let len = self.batch.len;
+                    if len == 0 || (!flush && len < BATCH_TICKS) {
                         return Ok(());
                     }
-                    let mut next = free.try_recv().unwrap_or_else(|_| Batch::new());
-                    next.clear();
+                    let mut next = free.try_recv().unwrap_or_else(|_| Batch::new(&self.msgs));
+                    next.len = 0;
                     let batch = std::mem::replace(&mut self.batch, next);
                     if full.send(batch).is_ok() {
                         return Ok(());
