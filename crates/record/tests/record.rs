@@ -107,6 +107,17 @@ fn record_run(path: &Path, end: RunEnd) -> Run {
 }
 
 fn record_run_with(path: &Path, end: RunEnd, options: &RecordOptions) -> Run {
+    record_run_edited(path, end, options, |_, _| {})
+}
+
+/// [`record_run_with`], each tick's record passed through `edit` (with the tick's index)
+/// before it is logged.
+fn record_run_edited(
+    path: &Path,
+    end: RunEnd,
+    options: &RecordOptions,
+    edit: fn(usize, &mut TickRecord),
+) -> Run {
     let urdf_text = std::fs::read_to_string(urdf_path()).unwrap();
     let robot: Robot = kinematics::parse_urdf(&urdf_text).unwrap();
     let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
@@ -165,7 +176,8 @@ fn record_run_with(path: &Path, end: RunEnd, options: &RecordOptions) -> Run {
         let t = k as f64 * DT;
         set.set_time(t);
         let poses: Vec<Isometry3<f64>> = (0..specs.len()).map(|i| set.pose(i)).collect();
-        let record = controller.step(t, &q, &set).unwrap().clone();
+        let mut record = controller.step(t, &q, &set).unwrap().clone();
+        edit(k, &mut record);
         let applied: Vec<f64> = record.qdot_cmd.iter().map(|v| 0.99 * v).collect();
         recorder
             .log_tick(&TickFrame {
@@ -769,6 +781,38 @@ fn writing_on_the_callers_thread_gives_the_same_bytes_as_the_writer_thread() {
     assert!(RecordOptions::default().background);
     record_run_with(&a, RunEnd::Completed, &inline);
     record_run(&b, RunEnd::Completed);
+    let (a, b) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    assert!(a == b, "inline and background recordings differ");
+}
+
+/// A tick without a desired point keeps the last tick's sphere on `/scene/desired`; the writer
+/// thread's batches are filled out of order, so the sphere must follow the ticks, not the
+/// batch: inline and background give the same bytes when the desired point comes and goes.
+#[test]
+fn a_desired_point_that_comes_and_goes_gives_the_same_bytes_on_both_threads() {
+    let (a, b) = (out_path("desired-a"), out_path("desired-b"));
+    let inline = RecordOptions {
+        background: false,
+        ..Default::default()
+    };
+    let strip = |k: usize, record: &mut TickRecord| {
+        if (k / 20) % 2 == 1 {
+            for task in &mut record.tasks {
+                task.signals.retain(|s| s.name != "desired");
+            }
+        }
+    };
+    let run = record_run_edited(&a, RunEnd::Completed, &inline, strip);
+    let without = run
+        .records
+        .iter()
+        .filter(|r| r.tasks.iter().all(|t| t.signal("desired").is_none()));
+    assert_eq!(
+        without.count(),
+        TICKS / 2,
+        "half the ticks have no desired point"
+    );
+    record_run_edited(&b, RunEnd::Completed, &RecordOptions::default(), strip);
     let (a, b) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
     assert!(a == b, "inline and background recordings differ");
 }
