@@ -94,6 +94,28 @@ pub trait ObstacleField {
         None
     }
 
+    /// The obstacle nearest to the collision geometry of chain frame `frame` at `frame_pose`,
+    /// with their closest points ([`ObstacleField::closest_to_link`]): the lowest index among
+    /// equally near ones; `None` when the field knows no geometry for the link or no obstacle
+    /// is within reach. The default asks each obstacle in turn, with the best distance so far
+    /// as its bound; a field that can bound the distances cheaply may ask in another order.
+    fn nearest_to_link(
+        &self,
+        frame: usize,
+        frame_pose: &Isometry3<f64>,
+    ) -> Option<(usize, LinkProximity)> {
+        let mut best: Option<(usize, LinkProximity)> = None;
+        for i in 0..self.len() {
+            let bound = best.map_or(f64::INFINITY, |b| b.1.distance);
+            if let Some(lp) = self.closest_to_link(frame, frame_pose, i, bound)
+                && lp.distance < bound
+            {
+                best = Some((i, lp));
+            }
+        }
+        best
+    }
+
     /// Whether [`ObstacleField::closest_to_link`] knows the geometry of chain frame `frame`.
     fn has_link_geometry(&self, _frame: usize) -> bool {
         false

@@ -5,10 +5,11 @@
 //! Capsules and cylinders have their axis along the obstacle's local z axis (as URDF shapes);
 //! `half_height` is half the length of the cylindrical part.
 
-use crate::physics::ArmGeometry;
+use crate::physics::{ArmGeometry, LinkShape};
 use control::de::exact;
 use control::{LinkProximity, ObstacleField, Proximity};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use parry3d_f64::bounding_volume::BoundingSphere;
 use parry3d_f64::math::{Pose, Rotation, Vector};
 use parry3d_f64::shape::SharedShape;
 use serde::Deserialize;
@@ -247,6 +248,8 @@ pub struct ObstacleSet {
     poses: Vec<Isometry3<f64>>,
     /// Shape pose in the world: `poses[i] * shape_local[i]`, in parry's types.
     shape_world: Vec<Pose>,
+    /// Each shape's bounding sphere in the world.
+    sphere_world: Vec<BoundingSphere>,
     time: f64,
     /// The arm's link shapes, for [`ObstacleField::closest_to_link`].
     arm: ArmGeometry,
@@ -271,6 +274,7 @@ impl ObstacleSet {
             shape_local,
             poses: vec![Isometry3::identity(); specs.len()],
             shape_world: vec![Pose::IDENTITY; specs.len()],
+            sphere_world: vec![BoundingSphere::new(Vector::ZERO, 0.0); specs.len()],
             time: f64::NAN,
             arm: ArmGeometry::default(),
         };
@@ -284,6 +288,7 @@ impl ObstacleSet {
         for i in 0..self.specs.len() {
             let pose = self.specs[i].pose_at(t);
             self.shape_world[i] = iso_to_pose(&pose) * self.shape_local[i];
+            self.sphere_world[i] = self.shapes[i].compute_bounding_sphere(&self.shape_world[i]);
             self.poses[i] = pose;
         }
     }
@@ -343,20 +348,76 @@ impl ObstacleField for ObstacleSet {
     ) -> Option<LinkProximity> {
         let link = self.arm.links.get(frame)?.as_ref()?;
         let pose = iso_to_pose(frame_pose);
-        let sphere = self.shapes[index].compute_bounding_sphere(&self.shape_world[index]);
-        let apart = (pose.transform_point(link.center) - sphere.center).length()
-            - link.radius
-            - sphere.radius;
-        if apart >= max_distance {
+        let centre = pose.transform_point(link.center);
+        if self.apart(link, centre, index) >= max_distance {
             return None;
         }
-        let prediction = max_distance.min(FAR);
+        self.link_contact(link, &pose, index, max_distance)
+    }
+
+    /// As the default, with the same result, but the obstacle whose bounding sphere is nearest
+    /// the link's asked first: the others are then mostly skipped by the sphere test.
+    fn nearest_to_link(
+        &self,
+        frame: usize,
+        frame_pose: &Isometry3<f64>,
+    ) -> Option<(usize, LinkProximity)> {
+        let link = self.arm.links.get(frame)?.as_ref()?;
+        let pose = iso_to_pose(frame_pose);
+        let centre = pose.transform_point(link.center);
+        let first = (0..self.len())
+            .map(|i| (i, self.apart(link, centre, i)))
+            .reduce(|a, b| if b.1 < a.1 { b } else { a })?
+            .0;
+        let mut best = self
+            .link_contact(link, &pose, first, f64::INFINITY)
+            .map(|lp| (first, lp));
+        for i in (0..self.len()).filter(|&i| i != first) {
+            let (at, bound) = best.map_or((usize::MAX, f64::INFINITY), |b| (b.0, b.1.distance));
+            // A lower index wins a tie, as in index order.
+            let apart = self.apart(link, centre, i);
+            if apart > bound || (i > at && apart >= bound) {
+                continue;
+            }
+            if let Some(lp) = self.link_contact(link, &pose, i, bound)
+                && (lp.distance < bound || (i < at && lp.distance == bound))
+            {
+                best = Some((i, lp));
+            }
+        }
+        best
+    }
+
+    fn has_link_geometry(&self, frame: usize) -> bool {
+        self.arm.links.get(frame).is_some_and(Option::is_some)
+    }
+}
+
+impl ObstacleSet {
+    /// A lower bound on the distance between `link` (its bounding sphere centred at `centre`,
+    /// world frame) and obstacle `index`: the gap between their bounding spheres.
+    fn apart(&self, link: &LinkShape, centre: Vector, index: usize) -> f64 {
+        let sphere = &self.sphere_world[index];
+        (centre - sphere.center).length() - link.radius - sphere.radius
+    }
+
+    /// parry's shape-shape `contact` between `link` at `pose` and obstacle `index`, with
+    /// `max_distance` in `[0, FAR]` as its prediction (parry's compound query panics on a
+    /// negative one, which a bound from an intersecting obstacle is): the closest points when
+    /// apart, the deepest points and minus the depth when intersecting.
+    fn link_contact(
+        &self,
+        link: &LinkShape,
+        pose: &Pose,
+        index: usize,
+        max_distance: f64,
+    ) -> Option<LinkProximity> {
         let c = parry3d_f64::query::contact(
-            &pose,
+            pose,
             &*link.shape,
             &self.shape_world[index],
             &*self.shapes[index],
-            prediction,
+            max_distance.clamp(0.0, FAR),
         )
         .ok()??;
         Some(LinkProximity {
@@ -364,10 +425,6 @@ impl ObstacleField for ObstacleSet {
             on_obstacle: vec_to_point(c.point2),
             distance: c.dist,
         })
-    }
-
-    fn has_link_geometry(&self, frame: usize) -> bool {
-        self.arm.links.get(frame).is_some_and(Option::is_some)
     }
 }
 

@@ -1,10 +1,14 @@
 //! Whole-arm control points: the link-geometry queries of `ObstacleSet` against an analytic
-//! distance (a box mesh and a ball), and a controller tick with one point per LWR4 link among
-//! three obstacles allocating nothing.
+//! distance (a box mesh and a ball), its nearest-obstacle search against the obstacles asked
+//! one by one, and a controller tick with one point per LWR4 link among three obstacles
+//! allocating nothing.
 
 use alloc_count::allocations_in as allocations;
 use control::{Controller, ControllerConfig, ObstacleField, Policy};
-use kinematics::{Chain, PackageDirs, load_meshes, load_urdf, parse_urdf};
+use control::{LinkProximity, Proximity};
+use kinematics::{
+    Chain, KinematicsData, PackageDirs, forward_kinematics, load_meshes, load_urdf, parse_urdf,
+};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use sim::{ArmGeometry, ObstacleSet, ObstacleShape, ObstacleSpec, whole_arm_points};
 
@@ -138,4 +142,103 @@ fn a_whole_arm_tick_among_three_obstacles_allocates_nothing() {
     assert_eq!(n, 0, "whole-arm ticks allocated {n} times");
     // Every link's point found an obstacle, on the link's surface.
     assert!(c.record().points[1..].iter().all(|p| p.nearest.is_some()));
+}
+
+/// The field's link queries without its own nearest-obstacle search: the trait's default,
+/// which asks every obstacle in index order.
+struct InIndexOrder<'a>(&'a ObstacleSet);
+
+impl ObstacleField for InIndexOrder<'_> {
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn closest(&self, index: usize, p: &Point3<f64>) -> Proximity {
+        self.0.closest(index, p)
+    }
+    fn name(&self, index: usize) -> &str {
+        self.0.name(index)
+    }
+    fn closest_to_link(
+        &self,
+        frame: usize,
+        pose: &Isometry3<f64>,
+        index: usize,
+        max_distance: f64,
+    ) -> Option<LinkProximity> {
+        self.0.closest_to_link(frame, pose, index, max_distance)
+    }
+    fn has_link_geometry(&self, frame: usize) -> bool {
+        self.0.has_link_geometry(frame)
+    }
+}
+
+/// `ObstacleSet` asks the obstacle with the nearest bounding sphere first and skips the ones
+/// its sphere test rules out: the same obstacle (the lowest index of a tie: two balls at one
+/// place), the same points and distance as every obstacle asked in index order, and as the
+/// minimum of the unbounded queries.
+#[test]
+fn the_nearest_obstacle_to_a_link_is_the_one_every_query_in_index_order_finds() {
+    let robot = load_urdf(&fixtures::lwr4_path()).unwrap();
+    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
+    let arm = ArmGeometry::new(&robot, &chain).unwrap();
+    let mut data = KinematicsData::new(&chain);
+    let mut state = 0x2545_f491_4f6c_dd1d_u64;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut queries, mut ties, mut not_first) = (0, 0, 0);
+    for _ in 0..200 {
+        let mut at = || {
+            [
+                0.8 * uniform() - 0.4,
+                0.8 * uniform() - 0.4,
+                1.1 * uniform(),
+            ]
+        };
+        let (a, b, c) = (at(), at(), at());
+        let specs = [
+            ball("a", 0.04, a),
+            ObstacleSpec::fixed(
+                "box",
+                ObstacleShape::Cuboid {
+                    half_extents: [0.05, 0.1, 0.03],
+                },
+                b,
+            ),
+            ball("b", 0.06, c),
+            ball("a-again", 0.04, a),
+        ];
+        let set = ObstacleSet::new(&specs).with_arm(arm.clone());
+        let q: Vec<f64> = (0..7).map(|_| 2.0 * uniform() - 1.0).collect();
+        forward_kinematics(&chain, &mut data, &q);
+        for frame in arm.frames() {
+            let id = chain.frame(&chain.frames()[frame].name).unwrap();
+            let pose = *data.frame_pose(id);
+            let fast = set.nearest_to_link(frame, &pose);
+            let plain = InIndexOrder(&set).nearest_to_link(frame, &pose);
+            assert_eq!(fast, plain, "frame {frame}, q {q:?}");
+            let unbounded = (0..set.len())
+                .filter_map(|i| Some((i, set.closest_to_link(frame, &pose, i, f64::INFINITY)?)))
+                .reduce(|a, b| if b.1.distance < a.1.distance { b } else { a });
+            assert_eq!(fast, unbounded, "frame {frame}, q {q:?}");
+            let (i, lp) = fast.expect("obstacles within reach");
+            queries += 1;
+            ties += usize::from(
+                i == 0
+                    && set
+                        .closest_to_link(frame, &pose, 3, f64::INFINITY)
+                        .map(|l| l.distance)
+                        == Some(lp.distance),
+            );
+            not_first += usize::from(i != 0);
+        }
+    }
+    // The tie and the other obstacles' wins are exercised.
+    assert!(
+        queries == 1400 && ties > 100 && not_first > 400,
+        "{queries} {ties} {not_first}"
+    );
 }

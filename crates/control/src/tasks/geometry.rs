@@ -43,29 +43,24 @@ pub fn nearest(obstacles: &dyn ObstacleField, p: &Point3<f64>) -> Nearest {
 }
 
 /// The point of chain frame `frame`'s collision geometry (at `pose`) nearest to the obstacles,
-/// and that obstacle: each obstacle queried with the best distance so far as its bound (the
-/// field skips one whose bounding sphere is farther). Without any obstacle within the field's
-/// reach, the frame's origin and [`Nearest::NONE`].
+/// and that obstacle ([`ObstacleField::nearest_to_link`]). Without any obstacle within the
+/// field's reach, the frame's origin and [`Nearest::NONE`].
 pub fn nearest_to_link(
     obstacles: &dyn ObstacleField,
     frame: usize,
     pose: &Isometry3<f64>,
 ) -> (Point3<f64>, Nearest) {
-    let mut p = Point3::from(pose.translation.vector);
-    let mut best = Nearest::NONE;
-    for i in 0..obstacles.len() {
-        if let Some(lp) = obstacles.closest_to_link(frame, pose, i, best.distance)
-            && lp.distance < best.distance
-        {
-            best = Nearest {
+    match obstacles.nearest_to_link(frame, pose) {
+        Some((i, lp)) => (
+            lp.on_link,
+            Nearest {
                 index: Some(i),
                 distance: lp.distance,
                 closest: lp.on_obstacle,
-            };
-            p = lp.on_link;
-        }
+            },
+        ),
+        None => (Point3::from(pose.translation.vector), Nearest::NONE),
     }
-    (p, best)
 }
 
 /// eta: the unit vector that points away from the obstacle at `p`, i.e. from the closest
