@@ -210,9 +210,11 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
         push_state(sol, rank, mk, known);
 
         // G_ik and P_k kept: `resolve` forms w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i).
-        for j in 0..mk {
-            let col = (s + j) * mr..(s + j) * mr + s;
-            ws.above[col.clone()].copy_from_slice(&ws.g[col]);
+        if s > 0 {
+            for j in 0..mk {
+                let col = (s + j) * mr..(s + j) * mr + s;
+                ws.above[col.clone()].copy_from_slice(&ws.g[col]);
+            }
         }
         let triangular = mk > 1 && !by_pk;
         ws.triangular[s] = triangular;
@@ -228,42 +230,17 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
         }
 
         // Block row k <- P_k (block row k), columns s..m (the rest is zero).
-        if triangular {
-            // Columns right of the pivot: back substitution with R_kk; then the pivot is I.
-            for c in s + mk..m {
-                let (left, right) = ws.g.split_at_mut(c * mr);
-                let col = &mut right[s..s + mk];
-                for j in (0..mk).rev() {
-                    let rj = &left[(s + j) * mr + s..(s + j) * mr + s + j + 1];
-                    let yj = col[j] / rj[j];
-                    col[j] = yj;
-                    for (y, r) in col[..j].iter_mut().zip(&rj[..j]) {
-                        *y -= r * yj;
-                    }
+        match mk {
+            1 => {
+                let p = ws.pk[0];
+                for c in s..m {
+                    ws.g[c * mr + s] *= p;
                 }
             }
-            for c in 0..mk {
-                let col = &mut ws.g[(s + c) * mr + s..(s + c) * mr + s + mk];
-                col.fill(0.0);
-                col[c] = 1.0;
-            }
-        } else if mk == 1 {
-            let p = ws.pk[0];
-            for c in s..m {
-                ws.g[c * mr + s] *= p;
-            }
-        } else {
-            for c in s..m {
-                let col = &mut ws.g[c * mr..c * mr + m];
-                ws.t1[..mk].copy_from_slice(&col[s..s + mk]);
-                for a in 0..mk {
-                    let mut sum = 0.0;
-                    for j in 0..mk {
-                        sum += ws.pk[j * mk + a] * ws.t1[j];
-                    }
-                    col[s + a] = sum;
-                }
-            }
+            2 => block_row::<2>(ws, s, mk, m, triangular),
+            3 => block_row::<3>(ws, s, mk, m, triangular),
+            6 => block_row::<6>(ws, s, mk, m, triangular),
+            _ => block_row::<0>(ws, s, mk, m, triangular),
         }
 
         // Rows above: G[0..s, c] -= C G[s..s+mk, c] with C = G[0..s, s..s+mk] as it stood
@@ -281,6 +258,48 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
                         }
                     }
                 }
+            }
+        }
+    }
+}
+
+/// Block row k (rows `s..s + mk`, columns `s..m` of `ws.g`) times `P_k`: by back substitution
+/// with R_kk where `triangular` (the pivot then becomes I), else by the product with `ws.pk`.
+/// `M` is mk when it is known at compile time, 0 when it is not.
+fn block_row<const M: usize>(ws: &mut Workspace, s: usize, mk: usize, m: usize, triangular: bool) {
+    let mk = if M > 0 { M } else { mk };
+    let mr = ws.mr;
+    if triangular {
+        // Columns right of the pivot: back substitution with R_kk; then the pivot is I.
+        for c in s + mk..m {
+            let (left, right) = ws.g.split_at_mut(c * mr);
+            let col = &mut right[s..s + mk];
+            for j in (0..mk).rev() {
+                let rj = &left[(s + j) * mr + s..(s + j) * mr + s + j + 1];
+                let yj = col[j] / rj[j];
+                col[j] = yj;
+                for (y, r) in col[..j].iter_mut().zip(&rj[..j]) {
+                    *y -= r * yj;
+                }
+            }
+        }
+        for c in 0..mk {
+            let col = &mut ws.g[(s + c) * mr + s..(s + c) * mr + s + mk];
+            col.fill(0.0);
+            col[c] = 1.0;
+        }
+    } else {
+        let pk = &ws.pk[..mk * mk];
+        let t = &mut ws.t1[..mk];
+        for c in s..m {
+            let col = &mut ws.g[c * mr + s..c * mr + s + mk];
+            t.copy_from_slice(col);
+            for a in 0..mk {
+                let mut sum = 0.0;
+                for j in 0..mk {
+                    sum += pk[j * mk + a] * t[j];
+                }
+                col[a] = sum;
             }
         }
     }
