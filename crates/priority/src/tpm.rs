@@ -755,6 +755,42 @@ mod tests {
         assert!(paths.iter().all(|&p| p > 0), "{paths:?}");
     }
 
+    /// A block row times P_k (or its back substitution) over loops of constant length does the
+    /// generic loop's arithmetic, bit for bit, for 2, 3 and 6 rows.
+    #[test]
+    fn block_rows_of_known_size_equal_the_generic_block_row_bit_for_bit() {
+        for mk in [2, 3, 6] {
+            for triangular in [false, true] {
+                let (s, m) = (2, 2 + mk + 3);
+                let mut ws = Solver::new(7, m, 4).ws;
+                let mr = ws.mr;
+                for c in 0..m {
+                    for r in 0..=c {
+                        ws.g[c * mr + r] = ((c * 11 + r * 5 + mk) as f64 * 0.37).sin()
+                            + if r == c { 2.0 } else { 0.0 };
+                    }
+                }
+                for (i, p) in ws.pk[..mk * mk].iter_mut().enumerate() {
+                    *p = (i as f64 * 0.53 + mk as f64).cos();
+                }
+                let mut generic = ws.clone();
+                match mk {
+                    2 => block_row::<2>(&mut ws, s, mk, m, triangular),
+                    3 => block_row::<3>(&mut ws, s, mk, m, triangular),
+                    _ => block_row::<6>(&mut ws, s, mk, m, triangular),
+                }
+                block_row::<0>(&mut generic, s, mk, m, triangular);
+                let same =
+                    ws.g.iter()
+                        .zip(&generic.g)
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "mk {mk}, triangular {triangular}");
+                // The block row changed (the test compares real work).
+                assert_ne!(ws.g[(s + mk) * mr + s], 0.0);
+            }
+        }
+    }
+
     /// Upper triangular pivots with singular values spread from 1 down to `small`, some with
     /// the two smallest clustered: sigma_min by inverse iteration against nalgebra's SVD, and
     /// the damped pseudo-inverse by the normal equations against the Jacobi SVD's, on pivots
