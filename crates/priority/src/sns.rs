@@ -152,7 +152,9 @@ impl SnsSolver {
             full: Some(Stack::new(n, max_rows + n, max_tasks + 1)),
             rtol: RESIDUAL_RTOL,
             known_full: false,
-            held: std::array::from_fn(|_| Held::new(n, max_rows, max_tasks)),
+            held: std::array::from_fn(|i| {
+                Held::new(n, max_rows, max_tasks, i == Which::Fast as usize)
+            }),
             last: Which::Fast,
             rhs: vec![0.0; max_rows + n],
             xs: vec![0.0; n],
@@ -192,7 +194,9 @@ impl SnsSolver {
 
     /// The priority solver's last solution: that of the full stack as finally modified
     /// (saturated variables substituted, scaled targets, dropped tasks zeroed), whose F and
-    /// task states describe the command.
+    /// task states describe the command. Its x is NaN unless it is the unbounded solve's (with
+    /// TPM the levels keep factorizations and replay them): the command is
+    /// [`SnsSolution::x`].
     pub fn last_solve(&self) -> &Solution {
         self.held[self.last as usize].solver.solution()
     }
@@ -706,11 +710,14 @@ struct Held {
 }
 
 impl Held {
-    fn new(n: usize, max_rows: usize, max_tasks: usize) -> Self {
+    /// `with_x`: whether its solves compute x (the unbounded solve's do; the levels' TPM
+    /// factorizations are only replayed with their own targets).
+    fn new(n: usize, max_rows: usize, max_tasks: usize, with_x: bool) -> Self {
         Self {
             solver: Solver::new(n, max_rows + n, max_tasks + 1)
                 .with_residuals(false)
-                .with_f(false),
+                .with_f(false)
+                .with_x(with_x),
             len: 0,
             fixed: vec![false; n],
             dropped: vec![false; max_tasks + 1],

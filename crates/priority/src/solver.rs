@@ -146,6 +146,7 @@ pub struct Solver {
     rank_rtol: f64,
     residuals: bool,
     f_on: bool,
+    x_on: bool,
     /// A TPM solve whose F is not formed yet ([`Solver::with_f`]).
     f_pending: bool,
     pub(crate) ws: Workspace,
@@ -202,6 +203,7 @@ impl Solver {
             rank_rtol: RANK_RTOL,
             residuals: true,
             f_on: true,
+            x_on: true,
             f_pending: false,
             ws,
             sol,
@@ -226,6 +228,14 @@ impl Solver {
     /// reports the F of few skips the m x m copy and asks for it with [`Solver::finish_f`].
     pub(crate) fn with_f(mut self, on: bool) -> Solver {
         self.f_on = on;
+        self
+    }
+
+    /// Whether a [`SolverKind::Tpm`] solve computes x (default true). A caller that only keeps
+    /// the factorization, for [`Solver::resolve`] with targets of its own, skips `x = Q E^T b`;
+    /// [`Solution::x`] is then NaN.
+    pub(crate) fn with_x(mut self, on: bool) -> Solver {
+        self.x_on = on;
         self
     }
 
@@ -263,12 +273,12 @@ impl Solver {
         sol.ranks.clear();
         sol.sigma_known.clear();
         match kind {
-            SolverKind::Tpm => crate::tpm::solve(stack, damping, cut, &mut self.ws, sol),
+            SolverKind::Tpm => crate::tpm::solve(stack, damping, cut, &mut self.ws, sol, self.x_on),
             SolverKind::SicilianoSlotine => {
                 crate::ss::solve(stack, damping, cut, &mut self.ws, sol)
             }
             SolverKind::Pinv => {
-                crate::tpm::solve(stack, damping, cut, &mut self.ws, sol);
+                crate::tpm::solve(stack, damping, cut, &mut self.ws, sol, true);
                 crate::ss::solve_pinv(stack, damping, cut, &mut self.ws, sol);
             }
         }

@@ -36,6 +36,7 @@ pub(crate) fn solve(
     cut: f64,
     ws: &mut Workspace,
     sol: &mut Solution,
+    x_on: bool,
 ) {
     // The common arm sizes get loops of constant length, which the compiler unrolls.
     match stack.n() {
@@ -46,8 +47,12 @@ pub(crate) fn solve(
     eliminate(stack, damping, cut, ws, sol);
     let (n, m) = (stack.n(), stack.rows());
     // x = Q E^T b
-    let (_, b) = stack.raw();
-    resolve(ws, &sol.starts, n, &b[..m], m, sol.x.as_mut_slice());
+    if x_on {
+        let (_, b) = stack.raw();
+        resolve(ws, &sol.starts, n, &b[..m], m, sol.x.as_mut_slice());
+    } else {
+        sol.x.fill(f64::NAN);
+    }
 }
 
 /// F = G^T of the last [`solve`] into `sol.f`, from G in `ws.g` (which only the next solve
