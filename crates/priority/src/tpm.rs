@@ -30,6 +30,17 @@ use crate::{Damping, Stack};
 /// joints, for no change in the tests.)
 const REORTHOGONALIZE: f64 = 0.1;
 
+/// `$f::<K>(args)` with `K` = `$k` where it is one of the listed sizes (loops of constant
+/// length), else `$f::<0>(args)` (the same code with the size read at run time).
+macro_rules! sized {
+    ($k:expr, [$($size:literal),*], $f:ident $args:tt) => {
+        match $k {
+            $($size => $f::<$size> $args,)*
+            _ => $f::<0> $args,
+        }
+    };
+}
+
 pub(crate) fn solve(
     stack: &Stack,
     damping: &Damping,
@@ -39,11 +50,7 @@ pub(crate) fn solve(
     x_on: bool,
 ) {
     // The common arm sizes get loops of constant length, which the compiler unrolls.
-    match stack.n() {
-        6 => qr::<6>(stack, cut, ws),
-        7 => qr::<7>(stack, cut, ws),
-        _ => qr::<0>(stack, cut, ws),
-    }
+    sized!(stack.n(), [6, 7], qr(stack, cut, ws));
     eliminate(stack, damping, cut, ws, sol);
     let (n, m) = (stack.n(), stack.rows());
     // x = Q E^T b
@@ -85,11 +92,7 @@ pub(crate) fn resolve(
     rows: usize,
     x: &mut [f64],
 ) {
-    match n {
-        6 => resolve_of::<6>(ws, starts, n, b, rows, x),
-        7 => resolve_of::<7>(ws, starts, n, b, rows, x),
-        _ => resolve_of::<0>(ws, starts, n, b, rows, x),
-    }
+    sized!(n, [6, 7], resolve_of(ws, starts, n, b, rows, x));
 }
 
 /// [`resolve`] with `N` = n when it is known at compile time, 0 when it is not.
@@ -242,10 +245,7 @@ fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol
                     ws.g[c * mr + s] *= p;
                 }
             }
-            2 => block_row::<2>(ws, s, mk, m, triangular),
-            3 => block_row::<3>(ws, s, mk, m, triangular),
-            6 => block_row::<6>(ws, s, mk, m, triangular),
-            _ => block_row::<0>(ws, s, mk, m, triangular),
+            _ => sized!(mk, [2, 3, 6], block_row(ws, s, mk, m, triangular)),
         }
 
         // Rows above: G[0..s, c] -= C G[s..s+mk, c] with C = G[0..s, s..s+mk] as it stood
@@ -341,10 +341,7 @@ fn pivot_pinv(
                 (0, true, true)
             }
         }
-        2 => block_pinv::<2>(ws, s, mk, damping, cut, sigma),
-        3 => block_pinv::<3>(ws, s, mk, damping, cut, sigma),
-        6 => block_pinv::<6>(ws, s, mk, damping, cut, sigma),
-        _ => block_pinv::<0>(ws, s, mk, damping, cut, sigma),
+        _ => sized!(mk, [2, 3, 6], block_pinv(ws, s, mk, damping, cut, sigma)),
     }
 }
 
@@ -779,11 +776,7 @@ mod tests {
                     *p = (i as f64 * 0.53 + mk as f64).cos();
                 }
                 let mut generic = ws.clone();
-                match mk {
-                    2 => block_row::<2>(&mut ws, s, mk, m, triangular),
-                    3 => block_row::<3>(&mut ws, s, mk, m, triangular),
-                    _ => block_row::<6>(&mut ws, s, mk, m, triangular),
-                }
+                sized!(mk, [2, 3, 6], block_row(&mut ws, s, mk, m, triangular));
                 block_row::<0>(&mut generic, s, mk, m, triangular);
                 let same =
                     ws.g.iter()
