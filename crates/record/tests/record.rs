@@ -103,15 +103,11 @@ struct Run {
 }
 
 fn record_run(path: &Path, end: RunEnd) -> Run {
-    record_run_with(path, end, &RecordOptions::default())
+    record_run_edited(path, end, &RecordOptions::default(), |_, _| {})
 }
 
-fn record_run_with(path: &Path, end: RunEnd, options: &RecordOptions) -> Run {
-    record_run_edited(path, end, options, |_, _| {})
-}
-
-/// [`record_run_with`], each tick's record passed through `edit` (with the tick's index)
-/// before it is logged.
+/// [`record_run`] with `options`, each tick's record passed through `edit` (with the tick's
+/// index) before it is logged.
 fn record_run_edited(
     path: &Path,
     end: RunEnd,
@@ -770,19 +766,29 @@ fn two_identical_runs_give_byte_identical_files() {
     assert!(a == b, "the two recordings differ");
 }
 
-/// The writer thread changes where the bytes are written, not which.
-#[test]
-fn writing_on_the_callers_thread_gives_the_same_bytes_as_the_writer_thread() {
-    let (a, b) = (out_path("thread-a"), out_path("thread-b"));
+/// Records the run inline and on the writer thread, each tick's record through `edit`; asserts
+/// the two files are byte-identical and returns the inline run.
+fn assert_both_threads_write_the_same(name: &str, edit: fn(usize, &mut TickRecord)) -> Run {
+    let (a, b) = (
+        out_path(&format!("{name}-a")),
+        out_path(&format!("{name}-b")),
+    );
     let inline = RecordOptions {
         background: false,
         ..Default::default()
     };
     assert!(RecordOptions::default().background);
-    record_run_with(&a, RunEnd::Completed, &inline);
-    record_run(&b, RunEnd::Completed);
+    let run = record_run_edited(&a, RunEnd::Completed, &inline, edit);
+    record_run_edited(&b, RunEnd::Completed, &RecordOptions::default(), edit);
     let (a, b) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
-    assert!(a == b, "inline and background recordings differ");
+    assert!(a == b, "{name}: inline and background recordings differ");
+    run
+}
+
+/// The writer thread changes where the bytes are written, not which.
+#[test]
+fn writing_on_the_callers_thread_gives_the_same_bytes_as_the_writer_thread() {
+    assert_both_threads_write_the_same("thread", |_, _| {});
 }
 
 /// A tick without a desired point keeps the last tick's sphere on `/scene/desired`; the writer
@@ -790,19 +796,13 @@ fn writing_on_the_callers_thread_gives_the_same_bytes_as_the_writer_thread() {
 /// batch: inline and background give the same bytes when the desired point comes and goes.
 #[test]
 fn a_desired_point_that_comes_and_goes_gives_the_same_bytes_on_both_threads() {
-    let (a, b) = (out_path("desired-a"), out_path("desired-b"));
-    let inline = RecordOptions {
-        background: false,
-        ..Default::default()
-    };
-    let strip = |k: usize, record: &mut TickRecord| {
+    let run = assert_both_threads_write_the_same("desired", |k, record| {
         if (k / 20) % 2 == 1 {
             for task in &mut record.tasks {
                 task.signals.retain(|s| s.name != "desired");
             }
         }
-    };
-    let run = record_run_edited(&a, RunEnd::Completed, &inline, strip);
+    });
     let without = run
         .records
         .iter()
@@ -812,9 +812,6 @@ fn a_desired_point_that_comes_and_goes_gives_the_same_bytes_on_both_threads() {
         TICKS / 2,
         "half the ticks have no desired point"
     );
-    record_run_edited(&b, RunEnd::Completed, &RecordOptions::default(), strip);
-    let (a, b) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
-    assert!(a == b, "inline and background recordings differ");
 }
 
 #[test]
