@@ -359,10 +359,10 @@ fn block_pinv<const M: usize>(
     debug_assert!(M == 0 || M == mk);
     let mk = if M > 0 { M } else { mk };
     load_pivot(ws, s, mk);
-    let mut gram_known = false;
+    // With damping on, the Gram matrix is formed here for every later use (the normal
+    // equations and the dependent-rows branch are reached only then).
     if damping.is_active() {
         gram::<M>(&ws.rkk, mk, &mut ws.gram);
-        gram_known = true;
         // sigma_min > sigma_threshold <=> R^T R - threshold^2 I is positive definite.
         let t = damping.sigma_threshold;
         ws.chol[..mk * mk].copy_from_slice(&ws.gram[..mk * mk]);
@@ -371,7 +371,7 @@ fn block_pinv<const M: usize>(
             return (mk, false, false);
         }
     }
-    if let Some(s_min) = nonsingular_sigma_min::<M>(ws, mk, cut, &mut gram_known) {
+    if let Some(s_min) = nonsingular_sigma_min::<M>(ws, mk, cut, damping.is_active()) {
         let lambda2 = damping.lambda_squared(s_min);
         if lambda2 == 0.0 {
             // P_k = R_kk^{-1}, applied by triangular solves below.
@@ -385,9 +385,6 @@ fn block_pinv<const M: usize>(
     } else if let Some(rank) = independent_rows(ws, s, mk, damping) {
         // Singular: damped at lambda_max, as `damped_coefficients` damps a pivot with a
         // singular value at or below the cut.
-        if !gram_known {
-            gram::<M>(&ws.rkk, mk, &mut ws.gram);
-        }
         if normal_pinv::<M>(ws, mk, 0.0, damping.lambda_squared(0.0)) {
             (rank, false, true)
         } else {
@@ -527,7 +524,7 @@ fn nonsingular_sigma_min<const M: usize>(
     ws: &mut Workspace,
     mk: usize,
     cut: f64,
-    gram_known: &mut bool,
+    gram_known: bool,
 ) -> Option<f64> {
     let mk = if M > 0 { M } else { mk };
     let rk = &ws.rkk[..mk * mk];
@@ -578,9 +575,8 @@ fn nonsingular_sigma_min<const M: usize>(
     if converged {
         return (sigma > cut).then_some(sigma);
     }
-    if !*gram_known {
+    if !gram_known {
         gram::<M>(&ws.rkk, mk, &mut ws.gram);
-        *gram_known = true;
     }
     let (gram, chol) = (&ws.gram[..mk * mk], &mut ws.chol[..mk * mk]);
     let mut above = |x: f64| {
@@ -828,7 +824,7 @@ mod tests {
             let s = 1;
             let mut ws = workspace_with_pivot(&r, s);
             load_pivot(&mut ws, s, mk);
-            let s_min = nonsingular_sigma_min::<0>(&mut ws, mk, 1e-10, &mut false).unwrap();
+            let s_min = nonsingular_sigma_min::<0>(&mut ws, mk, 1e-10, false).unwrap();
             let exact = r.clone().svd(false, false).singular_values.min();
             assert!(
                 (s_min - exact).abs() <= 1e-10 * exact,
