@@ -107,14 +107,18 @@ pub struct SnsSolver {
     rtol: f64,
     /// The levels run on the stack of the unbounded solve ([`SnsSolution::unbounded`]).
     known_full: bool,
-    /// The priority solvers, by [`Which`]: the unbounded solve's, whose factorization with
-    /// TPM also gives every level's solve that has nothing saturated or dropped
+    /// The priority solvers, indexed by [`Which`]: the unbounded solve's, whose factorization
+    /// with TPM also gives every level's solve that has nothing saturated or dropped
     /// ([`Solver::resolve`]; shifting the variables by `from` changes only the targets); the
-    /// levels' solves with the saturations of `fixed`; the reachability tests' (nothing
-    /// saturated). Each factorization is kept until the saturations or drops change.
-    held: [Held; 3],
+    /// reachability tests' (nothing saturated); and [`SAT_SLOTS`] for the levels' solves with
+    /// the saturations of `fixed`, the least recently used one refactorized when the
+    /// saturations or drops are new, so that a level that comes back to an earlier set (the
+    /// best scale's, after a refused saturation; the next level's start) finds it kept.
+    held: Vec<Held>,
     /// Whose solution [`SnsSolver::last_solve`] is.
     last: Which,
+    /// Counts factorizations and reuses, for the least recently used saturation slot.
+    clock: u64,
     /// A level's targets for `fast`, and the solution of [`SnsSolver::solve_first`].
     rhs: Vec<f64>,
     xs: Vec<f64>,
@@ -152,10 +156,11 @@ impl SnsSolver {
             full: Some(Stack::new(n, max_rows + n, max_tasks + 1)),
             rtol: RESIDUAL_RTOL,
             known_full: false,
-            held: std::array::from_fn(|i| {
-                Held::new(n, max_rows, max_tasks, i == Which::Fast as usize)
-            }),
-            last: Which::Fast,
+            held: (0..SAT + SAT_SLOTS)
+                .map(|i| Held::new(n, max_rows, max_tasks, i == FAST))
+                .collect(),
+            last: FAST,
+            clock: 0,
             rhs: vec![0.0; max_rows + n],
             xs: vec![0.0; n],
         }
@@ -187,6 +192,15 @@ impl SnsSolver {
         self
     }
 
+    /// Keeps `slots` saturation sets factorized (default [`SAT_SLOTS`], at least 1).
+    #[cfg(test)]
+    fn with_saturation_slots(mut self, slots: usize) -> Self {
+        let template = self.held[SAT].clone();
+        self.held.truncate(SAT);
+        self.held.resize(SAT + slots.max(1), template);
+        self
+    }
+
     /// The last result.
     pub fn solution(&self) -> &SnsSolution {
         &self.sol
@@ -198,7 +212,7 @@ impl SnsSolver {
     /// TPM the levels keep factorizations and replay them): the command is
     /// [`SnsSolution::x`].
     pub fn last_solve(&self) -> &Solution {
-        self.held[self.last as usize].solver.solution()
+        self.held[self.last].solver.solution()
     }
 
     /// Solves `stack` with every `x_j` in `[lo[j], hi[j]]` (`lo <= hi`, possibly infinite); a
@@ -262,7 +276,7 @@ impl SnsSolver {
         self.full = Some(full);
         result?;
         // F only for the solve that describes the command.
-        self.held[self.last as usize].solver.finish_f();
+        self.held[self.last].solver.finish_f();
         Ok(&self.sol)
     }
 
@@ -293,14 +307,14 @@ impl SnsSolver {
             stack
         };
         // Fast path: the unbounded solution.
-        let fast = &mut self.held[Which::Fast as usize];
+        let fast = &mut self.held[FAST];
         fast.len = if kind == SolverKind::Tpm {
             stack.len()
         } else {
             0
         };
         let x = fast.solver.solve(kind, stack, damping)?.x();
-        self.last = Which::Fast;
+        self.last = FAST;
         self.sol.x.copy_from_slice(x.as_slice());
         self.sol.unbounded.copy_from_slice(x.as_slice());
         if inside(&self.sol.x, lo, hi) {
@@ -361,8 +375,9 @@ impl SnsSolver {
         for j in 0..n {
             self.x_accepted[j] = 0.0_f64.clamp(lo[j], hi[j]);
         }
-        self.held[Which::Sat as usize].len = 0;
-        self.held[Which::Free as usize].len = 0;
+        for held in &mut self.held[FREE..] {
+            held.len = 0;
+        }
         for k in 0..l {
             self.level(kind, stack, damping, lo, hi, k)?;
         }
@@ -370,10 +385,7 @@ impl SnsSolver {
         // saturations and drops is the final solve.
         self.last = match self.holding(l, true) {
             Some(which) => which,
-            None => {
-                self.factorize(kind, stack, damping, Which::Sat, l, None)?;
-                Which::Sat
-            }
+            None => self.factorize(kind, stack, damping, SAT, l, None)?,
         };
         Ok(())
     }
@@ -569,33 +581,33 @@ impl SnsSolver {
     ) -> Result<(), PriorityError> {
         // Siciliano–Slotine has no factorization to replay.
         if kind != SolverKind::Tpm {
-            self.factorize(kind, stack, damping, Which::Sat, len, zero)?;
-            let x = self.held[Which::Sat as usize].solver.solution().x();
+            let which = self.factorize(kind, stack, damping, SAT, len, zero)?;
+            let x = self.held[which].solver.solution().x();
             self.xs.copy_from_slice(x.as_slice());
             return Ok(());
         }
         let which = match self.holding(len, false) {
             Some(which) => which,
             None => {
-                let which = if unsaturated { Which::Free } else { Which::Sat };
-                self.factorize(kind, stack, damping, which, stack.len(), None)?;
-                which
+                let slot = if unsaturated { FREE } else { SAT };
+                self.factorize(kind, stack, damping, slot, stack.len(), None)?
             }
         };
         let rows = self.targets(stack, len, zero);
-        let x = self.held[which as usize]
-            .solver
-            .resolve(&self.rhs[..rows], len);
+        let x = self.held[which].solver.resolve(&self.rhs[..rows], len);
         self.xs.copy_from_slice(x);
         Ok(())
     }
 
     /// A solver that holds the factorization of (at least) the first `len` tasks with the
     /// saturations of `fixed` and the drops of `dropped`.
-    fn holding(&self, len: usize, exactly: bool) -> Option<Which> {
-        [Which::Fast, Which::Sat, Which::Free]
-            .into_iter()
-            .find(|&w| self.held[w as usize].holds(len, &self.fixed, &self.dropped, exactly))
+    /// (Noted as used, for [`SnsSolver::factorize`]'s choice of a saturation slot.)
+    fn holding(&mut self, len: usize, exactly: bool) -> Option<Which> {
+        let which = (0..self.held.len())
+            .find(|&w| self.held[w].holds(len, &self.fixed, &self.dropped, exactly))?;
+        self.clock += 1;
+        self.held[which].used = self.clock;
+        Some(which)
     }
 
     /// `which` solves [`SnsSolver::build`]'s stack (its factorization: the first `len` tasks
@@ -605,16 +617,26 @@ impl SnsSolver {
         kind: SolverKind,
         stack: &Stack,
         damping: &Damping,
-        which: Which,
+        slot: Which,
         len: usize,
         zero: Option<usize>,
-    ) -> Result<(), PriorityError> {
+    ) -> Result<Which, PriorityError> {
+        // Siciliano–Slotine's solves are not replayed: one saturation slot is enough.
+        let which = if slot == SAT && kind == SolverKind::Tpm {
+            (SAT..self.held.len())
+                .min_by_key(|&w| self.held[w].used)
+                .unwrap_or(SAT)
+        } else {
+            slot
+        };
         self.build(stack, len, zero);
-        let held = &mut self.held[which as usize];
+        self.clock += 1;
+        let held = &mut self.held[which];
         held.solver.solve(kind, &self.work, damping)?;
         held.note(len, &self.fixed, &self.dropped);
+        held.used = self.clock;
         self.sol.solves += 1;
-        Ok(())
+        Ok(which)
     }
 
     /// `rhs` = the targets of [`SnsSolver::build`]'s stack of the first `len` tasks (the same
@@ -690,13 +712,17 @@ impl SnsSolver {
     }
 }
 
-/// One of [`SnsSolver`]'s priority solvers (an index of its `held`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Which {
-    Fast,
-    Sat,
-    Free,
-}
+/// One of [`SnsSolver`]'s priority solvers: an index of its `held`.
+type Which = usize;
+/// The unbounded solve's.
+const FAST: Which = 0;
+/// The reachability tests' (nothing saturated).
+const FREE: Which = 1;
+/// The first of the levels' saturation slots.
+const SAT: Which = 2;
+/// How many saturation sets a bounded solve keeps factorized: a level's refused saturation
+/// and the next level's start come back to the set before, rarely to one older.
+const SAT_SLOTS: usize = 3;
 
 /// A priority solver and what its factorization is of: the first `len` tasks of the levels'
 /// stack (0: none), with the variables of `fixed` substituted and the tasks of `dropped`
@@ -707,6 +733,8 @@ struct Held {
     len: usize,
     fixed: Vec<bool>,
     dropped: Vec<bool>,
+    /// [`SnsSolver`]'s clock when last factorized or reused.
+    used: u64,
 }
 
 impl Held {
@@ -721,6 +749,7 @@ impl Held {
             len: 0,
             fixed: vec![false; n],
             dropped: vec![false; max_tasks + 1],
+            used: 0,
         }
     }
 
@@ -925,5 +954,67 @@ mod tests {
             ),
             Err(PriorityError::BadBox { index: 1, .. })
         ));
+    }
+    /// Whole-arm-shaped stacks (a 3-row task, a 1-row task, then more 1-row tasks than the
+    /// variables leave room for) in tight boxes around `from`: the kept saturation sets give
+    /// the result of a solver that keeps one, bit for bit (x, scales, saturations, F and task
+    /// states), in fewer factorizations.
+    #[test]
+    fn kept_saturation_sets_give_the_one_slot_result_in_fewer_factorizations() {
+        let mut state = 17_u64;
+        let mut next = move || {
+            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let n = 7;
+        let (mut kept, mut one) = (0, 0);
+        for case in 0..300 {
+            let ones = 4 + case % 5;
+            let mut st = Stack::new(n, 4 + ones, 2 + ones);
+            for d in [3, 1].into_iter().chain(std::iter::repeat_n(1, ones)) {
+                let (mut a, mut b) = st.push_rows(d).unwrap();
+                a.iter_mut().for_each(|v| *v = next());
+                b.iter_mut().for_each(|v| *v = 0.5 * next());
+            }
+            let from: Vec<f64> = (0..n).map(|_| 0.2 * next()).collect();
+            let lo: Vec<f64> = from.iter().map(|f| f - 0.1 - 0.1 * next()).collect();
+            let hi: Vec<f64> = from.iter().map(|f| f + 0.1 + 0.1 * next()).collect();
+            let mut a = SnsSolver::new(n, st.rows(), st.len());
+            let mut b = SnsSolver::new(n, st.rows(), st.len()).with_saturation_slots(1);
+            let damping = Damping::default();
+            let ra = a
+                .solve_from(SolverKind::Tpm, &st, &damping, &lo, &hi, Some(&from))
+                .unwrap()
+                .clone();
+            let rb = b
+                .solve_from(SolverKind::Tpm, &st, &damping, &lo, &hi, Some(&from))
+                .unwrap()
+                .clone();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(ra.x()), bits(rb.x()), "case {case}");
+            assert_eq!(bits(ra.scales()), bits(rb.scales()), "case {case}");
+            assert_eq!(ra.saturated(), rb.saturated(), "case {case}");
+            let (fa, fb) = (a.last_solve().f().unwrap(), b.last_solve().f().unwrap());
+            assert_eq!(
+                bits(fa.clone_owned().as_slice()),
+                bits(fb.clone_owned().as_slice())
+            );
+            assert_eq!(
+                a.last_solve().states(),
+                b.last_solve().states(),
+                "case {case}"
+            );
+            assert!(ra.solves() <= rb.solves(), "case {case}");
+            kept += ra.solves();
+            one += rb.solves();
+        }
+        assert!(
+            kept < one,
+            "{kept} factorizations with kept sets, {one} with one"
+        );
     }
 }
