@@ -263,8 +263,15 @@ impl Stack {
     pub fn zero_task(&mut self, k: usize) {
         let (r, ld) = (self.task_rows(k), self.max_rows());
         let data = self.a.as_mut_slice();
-        for c in 0..self.n {
-            data[c * ld + r.start..c * ld + r.end].fill(0.0);
+        if r.len() == 1 {
+            // One row: a store per column, not a call to fill a slice of one.
+            for c in 0..self.n {
+                data[c * ld + r.start] = 0.0;
+            }
+        } else {
+            for c in 0..self.n {
+                data[c * ld + r.start..c * ld + r.end].fill(0.0);
+            }
         }
         self.b.as_mut_slice()[r].fill(0.0);
     }
