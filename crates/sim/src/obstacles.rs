@@ -9,9 +9,12 @@ use crate::physics::{ArmGeometry, LinkShape};
 use control::de::exact;
 use control::{LinkProximity, ObstacleField, Proximity};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use parry3d_f64::bounding_volume::BoundingSphere;
-use parry3d_f64::math::{Pose, Rotation, Vector};
-use parry3d_f64::shape::SharedShape;
+use parry3d_f64::bounding_volume::{Aabb, BoundingSphere, BoundingVolume};
+use parry3d_f64::math::{Pose, Real, Rotation, Vector};
+use parry3d_f64::partitioning::BvhNode;
+use parry3d_f64::query::details::contact_convex_polyhedron_ball;
+use parry3d_f64::query::{Contact, DefaultQueryDispatcher, QueryDispatcher};
+use parry3d_f64::shape::{Ball, HalfSpace, SharedShape};
 use serde::Deserialize;
 
 /// One obstacle of a scene: a shape at a pose, fixed or moving.
@@ -250,9 +253,67 @@ pub struct ObstacleSet {
     shape_world: Vec<Pose>,
     /// Each shape's bounding sphere in the world.
     sphere_world: Vec<BoundingSphere>,
+    /// Each obstacle's ball, when its shape is one (the queries' direct path).
+    balls: Vec<Option<Ball>>,
     time: f64,
     /// The arm's link shapes, for [`ObstacleField::closest_to_link`].
     arm: ArmGeometry,
+    /// The same shapes taken apart for [`ObstacleSet::link_contact`], by chain frame index.
+    link_parts: Vec<Option<LinkParts>>,
+}
+
+/// A link's collision shape as parry's shape-shape `contact` sees it: the parts of its
+/// compound in the order the compound's BVH visits them, or the one shape itself.
+#[derive(Clone)]
+struct LinkParts {
+    /// Whether the link's shape is a compound (its parts then have their own poses and AABBs).
+    compound: bool,
+    parts: Vec<LinkPart>,
+}
+
+#[derive(Clone)]
+struct LinkPart {
+    /// The part's pose in the link frame (identity when the link is not a compound).
+    pose: Pose,
+    shape: SharedShape,
+    /// The compound's BVH leaf of this part: its AABB in the link frame.
+    aabb: Aabb,
+    /// parry's dispatcher sends this part against a ball to `contact_convex_polyhedron_ball`:
+    /// it is convex and neither a ball nor a half-space.
+    convex_vs_ball: bool,
+}
+
+impl LinkParts {
+    fn new(shape: &SharedShape) -> Self {
+        let part = |pose: Pose, shape: &SharedShape, aabb: Aabb| LinkPart {
+            pose,
+            convex_vs_ball: shape.as_ball().is_none()
+                && shape.as_shape::<HalfSpace>().is_none()
+                && shape.is_convex(),
+            shape: shape.clone(),
+            aabb,
+        };
+        match shape.as_compound() {
+            // A leaf whose AABB meets the query's is inside every ancestor's (their AABBs are
+            // the leaves' exact min/max), so a pruned traversal visits a subsequence of the
+            // full one: this order.
+            Some(c) => LinkParts {
+                compound: true,
+                parts: c
+                    .bvh()
+                    .leaves(|_: &BvhNode| true)
+                    .map(|i| {
+                        let (pose, s) = &c.shapes()[i as usize];
+                        part(*pose, s, c.aabbs()[i as usize])
+                    })
+                    .collect(),
+            },
+            None => LinkParts {
+                compound: false,
+                parts: vec![part(Pose::IDENTITY, shape, Aabb::new_invalid())],
+            },
+        }
+    }
 }
 
 impl std::fmt::Debug for ObstacleSet {
@@ -267,9 +328,11 @@ impl std::fmt::Debug for ObstacleSet {
 impl ObstacleSet {
     /// Builds the set at t = 0. The specs are expected to have passed `validate`.
     pub fn new(specs: &[ObstacleSpec]) -> Self {
-        let (shapes, shape_local) = specs.iter().map(|s| s.shape.to_parry()).unzip();
+        let (shapes, shape_local): (Vec<SharedShape>, _) =
+            specs.iter().map(|s| s.shape.to_parry()).unzip();
         let mut set = ObstacleSet {
             specs: specs.to_vec(),
+            balls: shapes.iter().map(|s| s.as_ball().copied()).collect(),
             shapes,
             shape_local,
             poses: vec![Isometry3::identity(); specs.len()],
@@ -277,6 +340,7 @@ impl ObstacleSet {
             sphere_world: vec![BoundingSphere::new(Vector::ZERO, 0.0); specs.len()],
             time: f64::NAN,
             arm: ArmGeometry::default(),
+            link_parts: Vec::new(),
         };
         set.set_time(0.0);
         set
@@ -295,6 +359,11 @@ impl ObstacleSet {
 
     /// The same set, answering link-geometry queries for `arm`.
     pub fn with_arm(mut self, arm: ArmGeometry) -> Self {
+        self.link_parts = arm
+            .links
+            .iter()
+            .map(|l| l.as_ref().map(|l| LinkParts::new(&l.shape)))
+            .collect();
         self.arm = arm;
         self
     }
@@ -352,7 +421,7 @@ impl ObstacleField for ObstacleSet {
         if self.apart(link, centre, index) >= max_distance {
             return None;
         }
-        self.link_contact(link, &pose, index, max_distance)
+        self.link_contact(frame, &pose, index, max_distance)
     }
 
     /// As the default, with the same result, but the obstacle whose bounding sphere is nearest
@@ -370,7 +439,7 @@ impl ObstacleField for ObstacleSet {
             .reduce(|a, b| if b.1 < a.1 { b } else { a })?
             .0;
         let mut best = self
-            .link_contact(link, &pose, first, f64::INFINITY)
+            .link_contact(frame, &pose, first, f64::INFINITY)
             .map(|lp| (first, lp));
         for i in (0..self.len()).filter(|&i| i != first) {
             let (at, bound) = best.map_or((usize::MAX, f64::INFINITY), |b| (b.0, b.1.distance));
@@ -379,7 +448,7 @@ impl ObstacleField for ObstacleSet {
             if apart > bound || (i > at && apart >= bound) {
                 continue;
             }
-            if let Some(lp) = self.link_contact(link, &pose, i, bound)
+            if let Some(lp) = self.link_contact(frame, &pose, i, bound)
                 && (lp.distance < bound || (i < at && lp.distance == bound))
             {
                 best = Some((i, lp));
@@ -405,26 +474,66 @@ impl ObstacleSet {
     /// `max_distance` in `[0, FAR]` as its prediction (parry's compound query panics on a
     /// negative one, which a bound from an intersecting obstacle is): the closest points when
     /// apart, the deepest points and minus the depth when intersecting.
+    ///
+    /// The same operations as `parry3d_f64::query::contact` in the same order, so the same
+    /// bits, without its dynamic dispatch and compound traversal: a compound link's parts are
+    /// asked in its BVH's order, each whose AABB meets the obstacle's loosened one; a part
+    /// against a ball goes straight to the ball query the dispatcher would pick; only the
+    /// points are carried back to the world.
     fn link_contact(
         &self,
-        link: &LinkShape,
+        frame: usize,
         pose: &Pose,
         index: usize,
         max_distance: f64,
     ) -> Option<LinkProximity> {
-        let c = parry3d_f64::query::contact(
-            pose,
-            &*link.shape,
-            &self.shape_world[index],
-            &*self.shapes[index],
-            max_distance.clamp(0.0, FAR),
-        )
-        .ok()??;
+        let link = self.link_parts[frame].as_ref()?;
+        let prediction = max_distance.clamp(0.0, FAR);
+        let pos2 = &self.shape_world[index];
+        let pos12 = pose.inv_mul(pos2);
+        let c = if link.compound {
+            let aabb2 = self.shapes[index].compute_aabb(&pos12).loosened(prediction);
+            let mut best: Option<Contact> = None;
+            for part in &link.parts {
+                if !part.aabb.intersects(&aabb2) {
+                    continue;
+                }
+                let pos = part.pose.inv_mul(&pos12);
+                if let Some(mut c) = self.part_contact(part, &pos, index, prediction)
+                    && best.is_none_or(|b| c.dist < b.dist)
+                {
+                    c.point1 = part.pose * c.point1;
+                    best = Some(c);
+                }
+            }
+            best
+        } else {
+            self.part_contact(&link.parts[0], &pos12, index, prediction)
+        }?;
         Some(LinkProximity {
-            on_link: vec_to_point(c.point1),
-            on_obstacle: vec_to_point(c.point2),
+            on_link: vec_to_point(*pose * c.point1),
+            on_obstacle: vec_to_point(*pos2 * c.point2),
             distance: c.dist,
         })
+    }
+
+    /// parry's dispatched `contact` between one part and obstacle `index` at `pos12` (the
+    /// obstacle in the part's frame).
+    fn part_contact(
+        &self,
+        part: &LinkPart,
+        pos12: &Pose,
+        index: usize,
+        prediction: Real,
+    ) -> Option<Contact> {
+        match &self.balls[index] {
+            Some(ball) if part.convex_vs_ball => {
+                contact_convex_polyhedron_ball(pos12, &*part.shape, ball, prediction)
+            }
+            _ => DefaultQueryDispatcher
+                .contact(pos12, &*part.shape, &*self.shapes[index], prediction)
+                .ok()?,
+        }
     }
 }
 
@@ -498,5 +607,147 @@ mod tests {
         let p = Point3::new(0.4, 0.5, -0.6);
         let via_parry = vec_to_point(iso_to_pose(&iso).transform_point(point_to_vec(&p)));
         assert!((via_parry - iso * p).norm() < 1e-14);
+    }
+
+    /// `link_contact` is parry's `contact` taken apart (no dispatch, a compound's parts asked
+    /// directly): for links that are one shape or compounds of one to five parts (cylinders as
+    /// the LWR4's, a box, a ball, a capsule, a convex hull) against every obstacle shape, at
+    /// random poses and with bounds that cut queries off, the same points and distance bit for
+    /// bit as `parry3d_f64::query::contact` on the link's whole shape.
+    #[test]
+    fn link_contact_is_parrys_contact_bit_for_bit() {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let at = |x: f64, y: f64, z: f64, roll: f64| {
+            Pose::from_parts(
+                Vector::new(x, y, z),
+                Rotation::from_axis_angle(Vector::X, roll),
+            )
+        };
+        let cylinder = SharedShape::cylinder(0.05, 0.07);
+        let hull = SharedShape::convex_hull(&[
+            Vector::new(0.1, 0.0, 0.0),
+            Vector::new(-0.05, 0.08, 0.02),
+            Vector::new(-0.04, -0.07, 0.03),
+            Vector::new(0.0, 0.01, 0.2),
+            Vector::new(0.02, -0.01, -0.1),
+        ])
+        .expect("a hull");
+        let shapes = [
+            SharedShape::compound(vec![(at(0.0, 0.0, 0.1, 1.2), cylinder.clone())]),
+            SharedShape::compound(vec![
+                (at(0.0, 0.0, 0.1, 1.5), cylinder.clone()),
+                (at(0.0, 0.05, 0.2, 0.3), SharedShape::cylinder(0.06, 0.065)),
+            ]),
+            SharedShape::compound(vec![
+                (at(0.0, 0.0, 0.0, 0.0), SharedShape::ball(0.05)),
+                (at(0.1, 0.0, 0.1, 0.4), SharedShape::cuboid(0.05, 0.02, 0.1)),
+                (at(-0.1, 0.1, 0.0, -0.7), cylinder.clone()),
+            ]),
+            SharedShape::compound(
+                (0..5)
+                    .map(|k| {
+                        let k = k as f64;
+                        (at(0.05 * k, -0.03 * k, 0.1 * k, 0.3 * k), cylinder.clone())
+                    })
+                    .collect(),
+            ),
+            hull.clone(),
+            SharedShape::compound(vec![(at(0.0, 0.02, 0.0, 0.5), hull)]),
+            SharedShape::ball(0.06),
+            SharedShape::capsule_z(0.1, 0.04),
+        ];
+        let links = shapes
+            .iter()
+            .map(|shape| {
+                let sphere = shape.compute_local_bounding_sphere();
+                Some(LinkShape {
+                    shape: shape.clone(),
+                    center: sphere.center,
+                    radius: sphere.radius,
+                })
+            })
+            .collect();
+        let arm = ArmGeometry { links };
+        let obstacles = [
+            ObstacleShape::Ball { radius: 0.04 },
+            ObstacleShape::Ball { radius: 0.0 },
+            ObstacleShape::Cuboid {
+                half_extents: [0.05, 0.1, 0.03],
+            },
+            ObstacleShape::Capsule {
+                radius: 0.03,
+                half_height: 0.08,
+            },
+            ObstacleShape::Cylinder {
+                radius: 0.04,
+                half_height: 0.06,
+            },
+        ];
+        let (mut found, mut cut_off) = (0, 0);
+        for _ in 0..300 {
+            let specs: Vec<ObstacleSpec> = obstacles
+                .iter()
+                .enumerate()
+                .map(|(i, shape)| ObstacleSpec {
+                    name: format!("o{i}"),
+                    shape: shape.clone(),
+                    position: [0.0; 3].map(|_: f64| 0.7 * uniform() - 0.35),
+                    rpy: [3.0 * uniform(), 3.0 * uniform(), 3.0 * uniform()],
+                    motion: None,
+                })
+                .collect();
+            let set = ObstacleSet::new(&specs).with_arm(arm.clone());
+            let frame_pose = Isometry3::from_parts(
+                Translation3::new(0.1 * uniform(), 0.1 * uniform(), 0.1 * uniform()),
+                UnitQuaternion::from_euler_angles(3.0 * uniform(), 3.0 * uniform(), uniform()),
+            );
+            let pose = iso_to_pose(&frame_pose);
+            for (frame, link) in arm.links.iter().enumerate() {
+                let link = link.as_ref().unwrap();
+                for index in 0..set.len() {
+                    for max_distance in [f64::INFINITY, 0.1, 0.02, 0.0, -0.01] {
+                        let direct = set.link_contact(frame, &pose, index, max_distance);
+                        let parry = parry3d_f64::query::contact(
+                            &pose,
+                            &*link.shape,
+                            &set.shape_world[index],
+                            &*set.shapes[index],
+                            max_distance.clamp(0.0, FAR),
+                        )
+                        .unwrap()
+                        .map(|c| LinkProximity {
+                            on_link: vec_to_point(c.point1),
+                            on_obstacle: vec_to_point(c.point2),
+                            distance: c.dist,
+                        });
+                        let bits = |lp: Option<LinkProximity>| {
+                            lp.map(|lp| {
+                                let (a, b) = (lp.on_link, lp.on_obstacle);
+                                [lp.distance, a.x, a.y, a.z, b.x, b.y, b.z].map(f64::to_bits)
+                            })
+                        };
+                        assert_eq!(
+                            bits(direct),
+                            bits(parry),
+                            "link {frame}, obstacle {index}, bound {max_distance}: \
+                             {direct:?} against parry's {parry:?}"
+                        );
+                        found += usize::from(direct.is_some());
+                        cut_off += usize::from(direct.is_none());
+                    }
+                }
+            }
+        }
+        // Both answers are exercised, on every link and obstacle shape.
+        assert!(
+            found > 5000 && cut_off > 5000,
+            "{found} found, {cut_off} cut off"
+        );
     }
 }
