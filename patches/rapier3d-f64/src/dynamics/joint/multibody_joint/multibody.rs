@@ -65,18 +65,22 @@ fn add_body_mass_quadforms(
     augmented_inertia: na::Matrix3<Real>,
 ) {
     let m = na::Vector3::new(body_mass.x, body_mass.y, body_mass.z);
-    for c in 0..active {
-        let jc = jacobian.column(c);
-        let mv = jc.fixed_rows::<3>(0).component_mul(&m);
-        let jw = jc.fixed_rows::<3>(3);
+    let ld = mass.nrows();
+    assert!(active <= ld && acc_mass.shape() == mass.shape());
+    let columns = || jacobian.as_slice().chunks_exact(SPATIAL_DIM).take(active);
+    let (mass, acc_mass) = (mass.as_mut_slice(), acc_mass.as_mut_slice());
+    for (c, jc) in columns().enumerate() {
+        let mv = na::Vector3::new(jc[0], jc[1], jc[2]).component_mul(&m);
+        let jw = na::Vector3::new(jc[3], jc[4], jc[5]);
         let iw = inertia * jw;
         let aw = augmented_inertia * jw;
-        for r in 0..active {
-            let jr = jacobian.column(r);
-            let linear = jr.fixed_rows::<3>(0).dot(&mv);
-            let jwr = jr.fixed_rows::<3>(3);
-            mass[(r, c)] += linear + jwr.dot(&iw);
-            acc_mass[(r, c)] += linear + jwr.dot(&aw);
+        let mass_c = &mut mass[c * ld..c * ld + active];
+        let acc_mass_c = &mut acc_mass[c * ld..c * ld + active];
+        for ((jr, m_rc), acc_rc) in columns().zip(mass_c).zip(acc_mass_c) {
+            // nalgebra's `dot` of 3-vectors: (p0 + p1) + p2.
+            let linear = jr[0] * mv.x + jr[1] * mv.y + jr[2] * mv.z;
+            *m_rc += linear + (jr[3] * iw.x + jr[4] * iw.y + jr[5] * iw.z);
+            *acc_rc += linear + (jr[3] * aw.x + jr[4] * aw.y + jr[5] * aw.z);
         }
     }
 }
@@ -104,6 +108,99 @@ fn add_body_mass_quadforms(
         &j,
         1.0,
     );
+}
+
+/// `y ← alpha · a · x + beta · y` for one column `y` (its first `R` entries) and one column
+/// `x` (its first `C`), with the arithmetic of nalgebra's `gemm` on a column: `y` accumulates
+/// the columns of `a` in order, each as `(alpha · a[i, k]) · x[k]`, and `beta = 0` ignores the
+/// previous `y`. The results are the same bit for bit; the multibody calls it on columns of
+/// dynamically sized matrices, where nalgebra's `gemm` builds a view, checks the shapes and
+/// takes the strides for each column and each column of `a`.
+#[inline(always)]
+fn gemv_column<const R: usize, const C: usize>(
+    y: &mut [Real],
+    alpha: Real,
+    a: &SMatrix<Real, R, C>,
+    x: &[Real],
+    beta: Real,
+) {
+    let y = &mut y[..R];
+    let x = &x[..C];
+    for i in 0..R {
+        let first = alpha * a[(i, 0)] * x[0];
+        let mut yi = if beta == 0.0 {
+            first
+        } else {
+            first + beta * y[i]
+        };
+        for k in 1..C {
+            yi += alpha * a[(i, k)] * x[k];
+        }
+        y[i] = yi;
+    }
+}
+
+/// [`gemv_column`] on the first `ncols` columns of two column-major buffers whose columns
+/// are `y_stride` and `x_stride` entries apart (the buffers start at the first row used):
+/// nalgebra's `y.gemm(alpha, a, x, beta)` on those columns, bit for bit.
+#[inline(always)]
+fn gemm_columns<const R: usize, const C: usize>(
+    y: &mut [Real],
+    y_stride: usize,
+    alpha: Real,
+    a: &SMatrix<Real, R, C>,
+    x: &[Real],
+    x_stride: usize,
+    ncols: usize,
+    beta: Real,
+) {
+    for j in 0..ncols {
+        gemv_column(&mut y[j * y_stride..], alpha, a, &x[j * x_stride..], beta);
+    }
+}
+
+/// `y[r, c] += Σ_k a[k, r] · b[k, c]` for `r, c < n`, where the columns of `a` and `b` are
+/// `K`-vectors stored one after the other: nalgebra's `y.gemm_tr(1.0, a, b, 1.0)` on the
+/// leading `n × n` block, bit for bit (each entry a dot product summed from zero in order of
+/// `k`, as nalgebra's `dot` does for vectors of more than four entries).
+#[inline(always)]
+fn add_tr_products<const K: usize>(y: &mut DMatrix<Real>, n: usize, a: &[Real], b: &[Real]) {
+    let ld = y.nrows();
+    let y = y.as_mut_slice();
+    for (c, bc) in b.chunks_exact(K).take(n).enumerate() {
+        let yc = &mut y[c * ld..c * ld + n];
+        for (yrc, ar) in yc.iter_mut().zip(a.chunks_exact(K)) {
+            let mut dot = 0.0;
+            for k in 0..K {
+                dot += ar[k] * bc[k];
+            }
+            *yrc = dot + *yrc;
+        }
+    }
+}
+
+/// `y += Jᵀ f` for a body's Jacobian `J` and a spatial force `f`, where the columns of `J`
+/// past `active` are zero (assembly ids are parent-first): nalgebra's
+/// `y.gemv_tr(1.0, J, f, 1.0)` bit for bit, without the zero columns. The multibody adds the
+/// bodies parent first, so the entries past a body's `active` columns belong to the DoFs of
+/// later bodies and are still zero: there the skipped products (zeros, for a finite `f`)
+/// would add zeros to zeros. Each entry is a dot product summed from zero in order of the
+/// rows, as nalgebra's `dot` does for vectors of more than four entries.
+#[inline(always)]
+fn add_tr_product_column(
+    y: &mut DVector,
+    active: usize,
+    jacobian: &Jacobian<Real>,
+    f: &SVector<Real, SPATIAL_DIM>,
+) {
+    let columns = jacobian.as_slice().chunks_exact(SPATIAL_DIM);
+    for (yc, jc) in y.as_mut_slice()[..active].iter_mut().zip(columns) {
+        let mut dot = 0.0;
+        for k in 0..SPATIAL_DIM {
+            dot += jc[k] * f[k];
+        }
+        *yc = dot + *yc;
+    }
 }
 
 /// A holonomic coupling between two generalized coordinates of a single
@@ -615,7 +712,7 @@ impl Multibody {
             return; // Nothing to do.
         }
 
-        self.accelerations.fill(0.0);
+        self.accelerations.as_mut_slice().fill(0.0);
 
         // If there is significant movement, the semi-implicit coriolis term
         // occasionally cause instabilities due to the matrix being near singular.
@@ -684,20 +781,21 @@ impl Multibody {
                 rb.forces.force - rb_mass * acc.linvel,
                 rb.forces.torque - gyroscopic - rb_inertia * acc.angvel,
             );
-            self.accelerations.gemv_tr(
-                1.0,
+            let active = link.assembly_id + link.joint.ndofs();
+            add_tr_product_column(
+                &mut self.accelerations,
+                active,
                 &self.body_jacobians[i],
                 external_forces.as_vector(),
-                1.0,
             );
 
             if check_implicit_coriolis_divergence {
                 let applied_forces = Force::new(rb.forces.force, rb.forces.torque);
-                pos_forces.gemv_tr(
-                    1.0,
+                add_tr_product_column(
+                    &mut pos_forces,
+                    active,
                     &self.body_jacobians[i],
                     applied_forces.as_vector(),
-                    1.0,
                 );
             }
         }
@@ -808,8 +906,8 @@ impl Multibody {
                 // Last-chance check: if all else fails, just clear the accelerations vector
                 // instead of breaking the simulation. Hopefully it will get back to a
                 // sane result in a close timestep.
-                if !self.accelerations.iter().all(|x| x.is_finite()) {
-                    self.accelerations.fill(0.0);
+                if !self.accelerations.as_slice().iter().all(|x| x.is_finite()) {
+                    self.accelerations.as_mut_slice().fill(0.0);
                 }
             }
         }
@@ -867,25 +965,27 @@ impl Multibody {
                 parent_to_world = parent_link.local_to_world;
 
                 let (link_j, parent_j) = self.body_jacobians.index_mut_const(i, parent_id);
-                link_j.copy_from(parent_j);
+                link_j.as_mut_slice().copy_from_slice(parent_j.as_slice());
 
                 {
                     // The parent's columns past its own DoFs are zero (assembly ids are
                     // parent-first): the product needs only the columns up to the parent's.
+                    // `link_j_v += shift_tr · parent_j_w` on those columns.
                     let parent_active = parent_link.assembly_id + parent_link.joint.ndofs();
-                    let mut link_j_v = link_j.fixed_rows_mut::<DIM>(0);
-                    let parent_j_w = parent_j.fixed_rows::<ANG_DIM>(DIM);
-
                     let shift_tr = vect_to_na(link.shift02).gcross_matrix_tr();
-                    link_j_v.columns_mut(0, parent_active).gemm(
+                    gemm_columns(
+                        link_j.as_mut_slice(),
+                        SPATIAL_DIM,
                         1.0,
                         &shift_tr,
-                        &parent_j_w.columns(0, parent_active),
+                        &parent_j.as_slice()[DIM..],
+                        SPATIAL_DIM,
+                        parent_active,
                         1.0,
                     );
                 }
             } else {
-                self.body_jacobians[i].fill(0.0);
+                self.body_jacobians[i].as_mut_slice().fill(0.0);
                 parent_to_world = Pose::IDENTITY;
             }
 
@@ -900,17 +1000,14 @@ impl Multibody {
             link_j_part += link_joint_j;
 
             {
+                // `link_j_v += shift_tr · link_j_w` on the columns up to the link's own.
                 let active = link.assembly_id + ndofs;
                 let link_j = &mut self.body_jacobians[i];
-                let (mut link_j_v, link_j_w) =
-                    link_j.rows_range_pair_mut(0..DIM, DIM..DIM + ANG_DIM);
                 let shift_tr = vect_to_na(link.shift23).gcross_matrix_tr();
-                link_j_v.columns_mut(0, active).gemm(
-                    1.0,
-                    &shift_tr,
-                    &link_j_w.columns(0, active),
-                    1.0,
-                );
+                for column in link_j.as_mut_slice().chunks_exact_mut(SPATIAL_DIM).take(active) {
+                    let (v, w) = column.split_at_mut(DIM);
+                    gemv_column(v, 1.0, &shift_tr, w, 1.0);
+                }
             }
         }
     }
@@ -925,8 +1022,8 @@ impl Multibody {
             self.augmented_mass = DMatrix::zeros(self.ndofs, self.ndofs);
             self.acc_augmented_mass = DMatrix::zeros(self.ndofs, self.ndofs);
         } else {
-            self.augmented_mass.fill(0.0);
-            self.acc_augmented_mass.fill(0.0);
+            self.augmented_mass.as_mut_slice().fill(0.0);
+            self.acc_augmented_mass.as_mut_slice().fill(0.0);
         }
 
         self.augmented_mass_indices.clear();
@@ -1001,7 +1098,6 @@ impl Multibody {
              *
              */
             let rb_j = &self.body_jacobians[i];
-            let rb_j_w = rb_j.fixed_rows::<ANG_DIM>(DIM);
 
             let ndofs = link.joint.ndofs();
 
@@ -1010,21 +1106,32 @@ impl Multibody {
                 let parent_link = &self.links[parent_id];
                 let parent_rb = &bodies[parent_link.rigid_body];
                 let parent_j = &self.body_jacobians[parent_id];
-                let parent_j_w = parent_j.fixed_rows::<ANG_DIM>(DIM);
                 let parent_w = SimdAngVector::<Real>::from(parent_rb.vels.angvel).gcross_matrix();
 
                 let (coriolis_v, parent_coriolis_v) = self.coriolis_v.index_mut2(i, parent_id);
                 let (coriolis_w, parent_coriolis_w) = self.coriolis_w.index_mut2(i, parent_id);
 
-                coriolis_v.copy_from(parent_coriolis_v);
-                coriolis_w.copy_from(parent_coriolis_w);
+                coriolis_v
+                    .as_mut_slice()
+                    .copy_from_slice(parent_coriolis_v.as_slice());
+                coriolis_w
+                    .as_mut_slice()
+                    .copy_from_slice(parent_coriolis_w.as_slice());
+
+                // The products below are nalgebra's `gemm`s on the leading `active` columns,
+                // as `gemm_columns` (same arithmetic, without a view per column).
+                let parent_j_w = &parent_j.as_slice()[DIM..];
 
                 // [c1 - c0].gcross() * (JDot + JDot/u * qdot)"
                 let shift_cross_tr = vect_to_na(link.shift02).gcross_matrix_tr();
-                coriolis_v.columns_mut(0, active).gemm(
+                gemm_columns(
+                    coriolis_v.as_mut_slice(),
+                    DIM,
                     1.0,
                     &shift_cross_tr,
-                    &parent_coriolis_w.columns(0, active),
+                    parent_coriolis_w.as_slice(),
+                    ANG_DIM,
+                    active,
                     1.0,
                 );
 
@@ -1038,28 +1145,34 @@ impl Multibody {
                 let parent_j_w_factor = dvel_cross
                     + vect_to_na(link.joint_velocity.linvel).gcross_matrix_tr()
                     + parent_w * shift_cross_tr;
-                coriolis_v.columns_mut(0, active).gemm(
+                gemm_columns(
+                    coriolis_v.as_mut_slice(),
+                    DIM,
                     1.0,
                     &parent_j_w_factor,
-                    &parent_j_w.columns(0, active),
+                    parent_j_w,
+                    SPATIAL_DIM,
+                    active,
                     1.0,
                 );
 
                 #[cfg(feature = "dim3")]
                 {
                     let vel_wrt_joint_w = vect_to_na(link.joint_velocity.angvel).gcross_matrix();
-                    coriolis_w.columns_mut(0, active).gemm(
+                    gemm_columns(
+                        coriolis_w.as_mut_slice(),
+                        ANG_DIM,
                         -1.0,
                         &vel_wrt_joint_w,
-                        &parent_j_w.columns(0, active),
+                        parent_j_w,
+                        SPATIAL_DIM,
+                        active,
                         1.0,
                     );
                 }
 
                 // JDot (but the 2.0 originates from the sum of two identical terms in JDot and JDot/u * gdot)
                 if !link.joint.kinematic {
-                    let mut coriolis_v_part = coriolis_v.columns_mut(link.assembly_id, ndofs);
-
                     let mut tmp1 = SMatrix::<Real, SPATIAL_DIM, SPATIAL_DIM>::zeros();
                     let mut rb_joint_j = tmp1.columns_mut(0, ndofs);
                     link.joint.jacobian(
@@ -1068,31 +1181,50 @@ impl Multibody {
                         &mut rb_joint_j,
                     );
 
-                    let rb_joint_j_v = rb_joint_j.fixed_rows::<DIM>(0);
-                    coriolis_v_part.gemm(2.0, &parent_w, &rb_joint_j_v, 1.0);
+                    // The link's own columns: `2 parent_w J_v` and `parent_w J_w` of its joint.
+                    gemm_columns(
+                        &mut coriolis_v.as_mut_slice()[link.assembly_id * DIM..],
+                        DIM,
+                        2.0,
+                        &parent_w,
+                        tmp1.as_slice(),
+                        SPATIAL_DIM,
+                        ndofs,
+                        1.0,
+                    );
 
                     #[cfg(feature = "dim3")]
-                    {
-                        let rb_joint_j_w = rb_joint_j.fixed_rows::<ANG_DIM>(DIM);
-                        let mut coriolis_w_part = coriolis_w.columns_mut(link.assembly_id, ndofs);
-                        coriolis_w_part.gemm(1.0, &parent_w, &rb_joint_j_w, 1.0);
-                    }
+                    gemm_columns(
+                        &mut coriolis_w.as_mut_slice()[link.assembly_id * ANG_DIM..],
+                        ANG_DIM,
+                        1.0,
+                        &parent_w,
+                        &tmp1.as_slice()[DIM..],
+                        SPATIAL_DIM,
+                        ndofs,
+                        1.0,
+                    );
                 }
             } else {
-                self.coriolis_v[i].fill(0.0);
-                self.coriolis_w[i].fill(0.0);
+                self.coriolis_v[i].as_mut_slice().fill(0.0);
+                self.coriolis_w[i].as_mut_slice().fill(0.0);
             }
 
             let coriolis_v = &mut self.coriolis_v[i];
             let coriolis_w = &mut self.coriolis_w[i];
+            let rb_j_w = &rb_j.as_slice()[DIM..];
 
             {
                 // [c3 - c2].gcross() * (JDot + JDot/u * qdot)
                 let shift_cross_tr = vect_to_na(link.shift23).gcross_matrix_tr();
-                coriolis_v.columns_mut(0, active).gemm(
+                gemm_columns(
+                    coriolis_v.as_mut_slice(),
+                    DIM,
                     1.0,
                     &shift_cross_tr,
-                    &coriolis_w.columns(0, active),
+                    coriolis_w.as_slice(),
+                    ANG_DIM,
+                    active,
                     1.0,
                 );
 
@@ -1100,10 +1232,14 @@ impl Multibody {
                 let dvel_cross = vect_to_na(rb.vels.angvel.gcross(link.shift23)).gcross_matrix_tr();
                 let rb_j_w_factor = dvel_cross
                     + SimdAngVector::<Real>::from(rb.vels.angvel).gcross_matrix() * shift_cross_tr;
-                coriolis_v.columns_mut(0, active).gemm(
+                gemm_columns(
+                    coriolis_v.as_mut_slice(),
+                    DIM,
                     1.0,
                     &rb_j_w_factor,
-                    &rb_j_w.columns(0, active),
+                    rb_j_w,
+                    SPATIAL_DIM,
+                    active,
                     1.0,
                 );
             }
@@ -1115,13 +1251,15 @@ impl Multibody {
              * Meld with the mass matrix.
              */
             {
-                let mut i_coriolis_dt_v = self.i_coriolis_dt.fixed_rows_mut::<DIM>(0);
-                let mut i_coriolis_dt_v = i_coriolis_dt_v.columns_mut(0, active);
-                i_coriolis_dt_v.copy_from(&coriolis_v.columns(0, active));
+                // The linear rows: `coriolis_v` scaled row by row by the mass times dt.
                 let rb_mass_dt = vect_to_na(rb_mass * dt);
-                i_coriolis_dt_v
-                    .column_iter_mut()
-                    .for_each(|mut c| c.component_mul_assign(&rb_mass_dt));
+                let columns = self.i_coriolis_dt.as_mut_slice().chunks_exact_mut(SPATIAL_DIM);
+                for (out, cv) in columns.zip(coriolis_v.as_slice().chunks_exact(DIM)).take(active)
+                {
+                    for k in 0..DIM {
+                        out[k] = cv[k] * rb_mass_dt[k];
+                    }
+                }
             }
 
             #[cfg(feature = "dim2")]
@@ -1131,25 +1269,25 @@ impl Multibody {
                 i_coriolis_dt_w.zip_apply(coriolis_w, |o, x| *o = x * dt * rb_inertia);
             }
             #[cfg(feature = "dim3")]
-            {
-                let mut i_coriolis_dt_w = self.i_coriolis_dt.fixed_rows_mut::<ANG_DIM>(DIM);
-                i_coriolis_dt_w.columns_mut(0, active).gemm(
-                    dt,
-                    &mat_to_na(rb_inertia),
-                    &coriolis_w.columns(0, active),
-                    0.0,
-                );
-            }
+            gemm_columns(
+                &mut self.i_coriolis_dt.as_mut_slice()[DIM..],
+                SPATIAL_DIM,
+                dt,
+                &mat_to_na(rb_inertia),
+                coriolis_w.as_slice(),
+                ANG_DIM,
+                active,
+                0.0,
+            );
 
-            // Columns past `active` of `rb_j` and of the Coriolis terms are zero, as above.
-            self.acc_augmented_mass
-                .view_mut((0, 0), (active, active))
-                .gemm_tr(
-                    1.0,
-                    &rb_j.columns(0, active),
-                    &self.i_coriolis_dt.columns(0, active),
-                    1.0,
-                );
+            // Columns past `active` of `rb_j` and of the Coriolis terms are zero, as above:
+            // `acc_augmented_mass += rb_jᵀ · i_coriolis_dt` on the leading `active` block.
+            add_tr_products::<SPATIAL_DIM>(
+                &mut self.acc_augmented_mass,
+                active,
+                rb_j.as_slice(),
+                self.i_coriolis_dt.as_slice(),
+            );
         }
 
         /*

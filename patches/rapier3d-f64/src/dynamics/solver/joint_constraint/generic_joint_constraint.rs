@@ -271,12 +271,35 @@ impl GenericJointConstraint {
         }
     }
 
+    /// The new impulse from the velocities along the constraint's two sides, clamped to its
+    /// bounds; returns its change.
+    #[inline(always)]
+    fn update_impulse(&mut self, vel1: Real, vel2: Real) -> Real {
+        let dvel = self.rhs + (vel2 - vel1);
+        let total_impulse = na::clamp(
+            self.impulse + self.inv_lhs * (dvel - self.cfm_gain * self.impulse),
+            self.impulse_bounds[0],
+            self.impulse_bounds[1],
+        );
+        let delta_impulse = total_impulse - self.impulse;
+        self.impulse = total_impulse;
+        delta_impulse
+    }
+
     pub fn solve(
         &mut self,
         jacobians: &DVector,
         solver_vels: &mut SolverBodies,
         generic_solver_vels: &mut DVector,
     ) {
+        if self.ndofs1 == 0 && self.ndofs2 == 0 {
+            // No velocity to read or to change (an empty constraint, such as a joint limit's
+            // while the joint is within it): only the impulse, from zero velocities (the dot
+            // products of empty vectors below).
+            self.update_impulse(0.0, 0.0);
+            return;
+        }
+
         let jacobians = jacobians.as_slice();
 
         let solver_vel1 = self.solver_vel1(solver_vels, generic_solver_vels);
@@ -287,14 +310,7 @@ impl GenericJointConstraint {
         let j2 = DVectorView::from_slice(&jacobians[self.j_id2..], self.ndofs2);
         let vel2 = j2.dot(&solver_vel2);
 
-        let dvel = self.rhs + (vel2 - vel1);
-        let total_impulse = na::clamp(
-            self.impulse + self.inv_lhs * (dvel - self.cfm_gain * self.impulse),
-            self.impulse_bounds[0],
-            self.impulse_bounds[1],
-        );
-        let delta_impulse = total_impulse - self.impulse;
-        self.impulse = total_impulse;
+        let delta_impulse = self.update_impulse(vel1, vel2);
 
         let mut solver_vel1 = self.solver_vel1_mut(solver_vels, generic_solver_vels);
         let wj1 = DVectorView::from_slice(&jacobians[self.wj_id1()..], self.ndofs1);

@@ -197,7 +197,8 @@ impl StagedIslandSolver {
             // NOTE: the twist constraint/builder buffers are NOT cleared: they are
             // the persistent constraint cache, preserved (and resized) further
             // below once the chunk layout is known.
-            set.generic_jacobians.fill(0.0);
+            // A contiguous fill (nalgebra's `fill` walks the vector entry by entry).
+            set.generic_jacobians.as_mut_slice().fill(0.0);
             set.generic_velocity_constraints.clear();
             set.generic_velocity_constraints_builder.clear();
             set.simd_velocity_coulomb_constraints.clear();
@@ -259,18 +260,27 @@ impl StagedIslandSolver {
         // Avoid spawning more workers than there is work: soft constraints count like element
         // constraints (their chunks are the contact stages' claims), and each FEM body is a
         // factorization and solves of its own (the response stage claims one body per worker).
-        let num_two_body = graph.len() - graph.generic().len();
-        #[cfg(feature = "fem")]
-        let fem_chunks = self.soft_fem.num_active() * 16;
-        #[cfg(not(feature = "fem"))]
-        let fem_chunks = 0;
-        let soft = &self.soft_constraints;
-        let approx_chunks = num_two_body / SIMD_WIDTH
-            + joint_indices.len() / 4
-            + (soft.scalar_constraints.len() + soft.shape_constraints.len() + soft.contacts.len())
-                / 8
-            + fem_chunks;
-        let num_workers = num_workers.clamp(1, (approx_chunks / 16).max(1));
+        // Counted only where used: the count walks every color bucket of the contact graph,
+        // and with one worker at most (a build without `parallel`) there is nothing to clamp.
+        let num_two_body = || graph.len() - graph.generic().len();
+        let num_workers = if num_workers <= 1 {
+            1
+        } else {
+            let num_two_body = num_two_body();
+            #[cfg(feature = "fem")]
+            let fem_chunks = self.soft_fem.num_active() * 16;
+            #[cfg(not(feature = "fem"))]
+            let fem_chunks = 0;
+            let soft = &self.soft_constraints;
+            let approx_chunks = num_two_body / SIMD_WIDTH
+                + joint_indices.len() / 4
+                + (soft.scalar_constraints.len()
+                    + soft.shape_constraints.len()
+                    + soft.contacts.len())
+                    / 8
+                + fem_chunks;
+            num_workers.clamp(1, (approx_chunks / 16).max(1))
+        };
 
         // Joints: colored like contacts and laid out color by color (scalar
         // constraints only). Colors too small to parallelize plus the generic
@@ -397,6 +407,7 @@ impl StagedIslandSolver {
             // gated path), then emit the layout group-major so each group's chunks are
             // contiguous in global chunk-id space. Reserve exact upper bounds up front:
             // segments hold raw pointers into these vecs, which must never reallocate below.
+            let num_two_body = num_two_body();
             self.grouped_chunk_refs.reserve(num_two_body);
             self.overflow_chunk_refs.reserve(num_two_body);
             let grouped_cap = self.grouped_chunk_refs.capacity();
