@@ -841,6 +841,9 @@ impl PhysicsWorld {
         // radii of their cylinders, 6 to 7 cm), 60 m/s at 1 kHz, where the arm's fastest point
         // moves at a few m/s.
         world.integration_parameters.max_ccd_substeps = 0;
+        // Rapier's step statistics (constraint and contact counts, which walk the contact graph
+        // every step) are read by nothing here.
+        world.physics_pipeline.counters.disable();
 
         let arm_groups =
             InteractionGroups::new(ARM_GROUP, OBSTACLE_GROUP, InteractionTestMode::And);

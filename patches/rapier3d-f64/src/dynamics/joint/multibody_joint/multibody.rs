@@ -1118,22 +1118,8 @@ impl Multibody {
                     .as_mut_slice()
                     .copy_from_slice(parent_coriolis_w.as_slice());
 
-                // The products below are nalgebra's `gemm`s on the leading `active` columns,
-                // as `gemm_columns` (same arithmetic, without a view per column).
-                let parent_j_w = &parent_j.as_slice()[DIM..];
-
                 // [c1 - c0].gcross() * (JDot + JDot/u * qdot)"
                 let shift_cross_tr = vect_to_na(link.shift02).gcross_matrix_tr();
-                gemm_columns(
-                    coriolis_v.as_mut_slice(),
-                    DIM,
-                    1.0,
-                    &shift_cross_tr,
-                    parent_coriolis_w.as_slice(),
-                    ANG_DIM,
-                    active,
-                    1.0,
-                );
 
                 // JDot (but the 2.0 originates from the sum of two identical terms in JDot and JDot/u * gdot)
                 let dvel_cross = vect_to_na(
@@ -1145,65 +1131,50 @@ impl Multibody {
                 let parent_j_w_factor = dvel_cross
                     + vect_to_na(link.joint_velocity.linvel).gcross_matrix_tr()
                     + parent_w * shift_cross_tr;
-                gemm_columns(
-                    coriolis_v.as_mut_slice(),
-                    DIM,
-                    1.0,
-                    &parent_j_w_factor,
-                    parent_j_w,
-                    SPATIAL_DIM,
-                    active,
-                    1.0,
-                );
 
                 #[cfg(feature = "dim3")]
-                {
-                    let vel_wrt_joint_w = vect_to_na(link.joint_velocity.angvel).gcross_matrix();
-                    gemm_columns(
-                        coriolis_w.as_mut_slice(),
-                        ANG_DIM,
-                        -1.0,
-                        &vel_wrt_joint_w,
-                        parent_j_w,
-                        SPATIAL_DIM,
-                        active,
-                        1.0,
-                    );
-                }
+                let vel_wrt_joint_w = vect_to_na(link.joint_velocity.angvel).gcross_matrix();
 
                 // JDot (but the 2.0 originates from the sum of two identical terms in JDot and JDot/u * gdot)
-                if !link.joint.kinematic {
-                    let mut tmp1 = SMatrix::<Real, SPATIAL_DIM, SPATIAL_DIM>::zeros();
+                let mut tmp1 = SMatrix::<Real, SPATIAL_DIM, SPATIAL_DIM>::zeros();
+                let joint_columns = if link.joint.kinematic {
+                    0..0
+                } else {
                     let mut rb_joint_j = tmp1.columns_mut(0, ndofs);
                     link.joint.jacobian(
                         &(parent_link.local_to_world.rotation
                             * link.joint.data.local_frame1.rotation),
                         &mut rb_joint_j,
                     );
+                    link.assembly_id..link.assembly_id + ndofs
+                };
+
+                // Column by column, each product as nalgebra's `gemm` of the whole leading
+                // `active` columns would compute it (`gemv_column`); a column's products
+                // read other matrices only, so their order across columns is free.
+                let columns = coriolis_v
+                    .as_mut_slice()
+                    .chunks_exact_mut(DIM)
+                    .zip(coriolis_w.as_mut_slice().chunks_exact_mut(ANG_DIM))
+                    .zip(parent_coriolis_w.as_slice().chunks_exact(ANG_DIM))
+                    .zip(parent_j.as_slice().chunks_exact(SPATIAL_DIM))
+                    .take(active)
+                    .enumerate();
+                for (j, (((cv, _cw), parent_cw), parent_jc)) in columns {
+                    let parent_jw = &parent_jc[DIM..];
+                    gemv_column(cv, 1.0, &shift_cross_tr, parent_cw, 1.0);
+                    gemv_column(cv, 1.0, &parent_j_w_factor, parent_jw, 1.0);
+                    #[cfg(feature = "dim3")]
+                    gemv_column(_cw, -1.0, &vel_wrt_joint_w, parent_jw, 1.0);
 
                     // The link's own columns: `2 parent_w J_v` and `parent_w J_w` of its joint.
-                    gemm_columns(
-                        &mut coriolis_v.as_mut_slice()[link.assembly_id * DIM..],
-                        DIM,
-                        2.0,
-                        &parent_w,
-                        tmp1.as_slice(),
-                        SPATIAL_DIM,
-                        ndofs,
-                        1.0,
-                    );
-
-                    #[cfg(feature = "dim3")]
-                    gemm_columns(
-                        &mut coriolis_w.as_mut_slice()[link.assembly_id * ANG_DIM..],
-                        ANG_DIM,
-                        1.0,
-                        &parent_w,
-                        &tmp1.as_slice()[DIM..],
-                        SPATIAL_DIM,
-                        ndofs,
-                        1.0,
-                    );
+                    if joint_columns.contains(&j) {
+                        let k = (j - link.assembly_id) * SPATIAL_DIM;
+                        let rb_joint_jc = &tmp1.as_slice()[k..k + SPATIAL_DIM];
+                        gemv_column(cv, 2.0, &parent_w, rb_joint_jc, 1.0);
+                        #[cfg(feature = "dim3")]
+                        gemv_column(_cw, 1.0, &parent_w, &rb_joint_jc[DIM..], 1.0);
+                    }
                 }
             } else {
                 self.coriolis_v[i].as_mut_slice().fill(0.0);
@@ -1212,54 +1183,35 @@ impl Multibody {
 
             let coriolis_v = &mut self.coriolis_v[i];
             let coriolis_w = &mut self.coriolis_w[i];
-            let rb_j_w = &rb_j.as_slice()[DIM..];
 
-            {
-                // [c3 - c2].gcross() * (JDot + JDot/u * qdot)
-                let shift_cross_tr = vect_to_na(link.shift23).gcross_matrix_tr();
-                gemm_columns(
-                    coriolis_v.as_mut_slice(),
-                    DIM,
-                    1.0,
-                    &shift_cross_tr,
-                    coriolis_w.as_slice(),
-                    ANG_DIM,
-                    active,
-                    1.0,
-                );
+            // [c3 - c2].gcross() * (JDot + JDot/u * qdot)
+            let shift_cross_tr = vect_to_na(link.shift23).gcross_matrix_tr();
+            // JDot, and JDot/u * qdot: both multiply `rb_j_w`, one product of their sum.
+            let dvel_cross = vect_to_na(rb.vels.angvel.gcross(link.shift23)).gcross_matrix_tr();
+            let rb_j_w_factor = dvel_cross
+                + SimdAngVector::<Real>::from(rb.vels.angvel).gcross_matrix() * shift_cross_tr;
+            let rb_mass_dt = vect_to_na(rb_mass * dt);
+            #[cfg(feature = "dim3")]
+            let rb_inertia_na = mat_to_na(rb_inertia);
 
-                // JDot, and JDot/u * qdot: both multiply `rb_j_w`, one product of their sum.
-                let dvel_cross = vect_to_na(rb.vels.angvel.gcross(link.shift23)).gcross_matrix_tr();
-                let rb_j_w_factor = dvel_cross
-                    + SimdAngVector::<Real>::from(rb.vels.angvel).gcross_matrix() * shift_cross_tr;
-                gemm_columns(
-                    coriolis_v.as_mut_slice(),
-                    DIM,
-                    1.0,
-                    &rb_j_w_factor,
-                    rb_j_w,
-                    SPATIAL_DIM,
-                    active,
-                    1.0,
-                );
-            }
-
-            let coriolis_v = &mut self.coriolis_v[i];
-            let coriolis_w = &mut self.coriolis_w[i];
-
-            /*
-             * Meld with the mass matrix.
-             */
-            {
-                // The linear rows: `coriolis_v` scaled row by row by the mass times dt.
-                let rb_mass_dt = vect_to_na(rb_mass * dt);
-                let columns = self.i_coriolis_dt.as_mut_slice().chunks_exact_mut(SPATIAL_DIM);
-                for (out, cv) in columns.zip(coriolis_v.as_slice().chunks_exact(DIM)).take(active)
-                {
-                    for k in 0..DIM {
-                        out[k] = cv[k] * rb_mass_dt[k];
-                    }
+            // Column by column as above, then melded with the mass: the linear rows of
+            // `i_coriolis_dt` are `coriolis_v` scaled row by row by the mass times dt, the
+            // angular ones `dt · inertia · coriolis_w`.
+            let columns = coriolis_v
+                .as_mut_slice()
+                .chunks_exact_mut(DIM)
+                .zip(coriolis_w.as_slice().chunks_exact(ANG_DIM))
+                .zip(rb_j.as_slice().chunks_exact(SPATIAL_DIM))
+                .zip(self.i_coriolis_dt.as_mut_slice().chunks_exact_mut(SPATIAL_DIM))
+                .take(active);
+            for (((cv, cw), rb_jc), out) in columns {
+                gemv_column(cv, 1.0, &shift_cross_tr, cw, 1.0);
+                gemv_column(cv, 1.0, &rb_j_w_factor, &rb_jc[DIM..], 1.0);
+                for k in 0..DIM {
+                    out[k] = cv[k] * rb_mass_dt[k];
                 }
+                #[cfg(feature = "dim3")]
+                gemv_column(&mut out[DIM..], dt, &rb_inertia_na, cw, 0.0);
             }
 
             #[cfg(feature = "dim2")]
@@ -1268,17 +1220,6 @@ impl Multibody {
                 // NOTE: this is just an axpy, but on row columns.
                 i_coriolis_dt_w.zip_apply(coriolis_w, |o, x| *o = x * dt * rb_inertia);
             }
-            #[cfg(feature = "dim3")]
-            gemm_columns(
-                &mut self.i_coriolis_dt.as_mut_slice()[DIM..],
-                SPATIAL_DIM,
-                dt,
-                &mat_to_na(rb_inertia),
-                coriolis_w.as_slice(),
-                ANG_DIM,
-                active,
-                0.0,
-            );
 
             // Columns past `active` of `rb_j` and of the Coriolis terms are zero, as above:
             // `acc_augmented_mass += rb_jᵀ · i_coriolis_dt` on the leading `active` block.
