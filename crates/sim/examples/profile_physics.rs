@@ -3,11 +3,13 @@
 //!
 //! ```text
 //! cargo build --release -p tpm-sim --example profile_physics
-//! valgrind --tool=callgrind --toggle-collect='*PhysicsWorld*step*' \
+//! valgrind --tool=callgrind --toggle-collect='sim::physics::PhysicsWorld::step' \
 //!     target/release/examples/profile_physics 4000
 //! ```
 //!
 //! (instructions in `PhysicsWorld::step` / the step count = a step's; default 4,000 steps).
+//! Name the function exactly: a pattern such as `*PhysicsWorld*step*` also matches Rapier's
+//! own `PhysicsWorld::step`, whose entry toggles the collection off again.
 //! Prints the last joint positions.
 
 use kinematics::{Chain, load_urdf};

@@ -2112,6 +2112,81 @@ mod test {
     };
     use na::{DVector, RowDVector};
 
+    /// Deterministic, irregular values (no exact zeros, mixed signs and magnitudes).
+    #[cfg(feature = "dim3")]
+    fn irregular(k: usize) -> Real {
+        let x = ((k * 37 + 11) as Real * 0.618_033_988_7).sin();
+        x * (1.0 + (k % 5) as Real * 3.3) + 1.0e-3 * (k as Real).cos()
+    }
+
+    /// The column kernels give nalgebra's `gemm`, `gemm_tr` and `gemv_tr` bit for bit, on the
+    /// shapes the multibody uses: 3 × 3 factors on the rows of 3 × n and 6 × n matrices (with
+    /// the scalings and `beta = 0` it uses), and the transposed products of body Jacobians.
+    #[cfg(feature = "dim3")]
+    #[test]
+    fn column_kernels_match_nalgebra_bit_for_bit() {
+        use super::{
+            Jacobian, add_tr_product_column, add_tr_products, gemm_columns, gemv_column,
+        };
+        use na::{DMatrix, Matrix3, Matrix3xX, SVector};
+        let bits = |m: &[Real]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (n, active) = (7, 5);
+        let a = Matrix3::from_fn(|r, c| irregular(100 + 3 * r + c));
+        for (alpha, beta) in [(1.0, 1.0), (-1.0, 1.0), (2.0, 1.0), (1.0e-3, 0.0), (0.7, 1.3)] {
+            // 3 × n += a · (rows 3..6 of a 6 × n), as `coriolis_v += factor · J_w`.
+            let x = Jacobian::<Real>::from_fn(n, |r, c| irregular(7 * r + c));
+            let y0 = Matrix3xX::<Real>::from_fn(n, |r, c| irregular(50 + 5 * r + c));
+            let mut expected = y0.clone();
+            expected.columns_mut(0, active).gemm(
+                alpha,
+                &a,
+                &x.fixed_rows::<3>(3).columns(0, active),
+                beta,
+            );
+            let mut got = y0.clone();
+            gemm_columns(got.as_mut_slice(), 3, alpha, &a, &x.as_slice()[3..], 6, active, beta);
+            assert_eq!(bits(got.as_slice()), bits(expected.as_slice()));
+
+            // In place on one 6 × n matrix: rows 0..3 += a · rows 3..6.
+            let mut expected = x.clone();
+            let (mut v, w) = expected.rows_range_pair_mut(0..3, 3..6);
+            v.columns_mut(0, active)
+                .gemm(alpha, &a, &w.columns(0, active), beta);
+            let mut got = x.clone();
+            for column in got.as_mut_slice().chunks_exact_mut(6).take(active) {
+                let (v, w) = column.split_at_mut(3);
+                gemv_column(v, alpha, &a, w, beta);
+            }
+            assert_eq!(bits(got.as_slice()), bits(expected.as_slice()));
+        }
+
+        // acc += Jᵀ · B on the leading active × active block.
+        let j = Jacobian::<Real>::from_fn(n, |r, c| irregular(200 + 7 * r + c));
+        let b = Jacobian::<Real>::from_fn(n, |r, c| irregular(300 + 5 * r + c));
+        let start = DMatrix::<Real>::from_fn(n, n, |r, c| irregular(400 + 11 * r + c));
+        let mut expected = start.clone();
+        expected.view_mut((0, 0), (active, active)).gemm_tr(
+            1.0,
+            &j.columns(0, active),
+            &b.columns(0, active),
+            1.0,
+        );
+        let mut got = start;
+        add_tr_products::<6>(&mut got, active, j.as_slice(), b.as_slice());
+        assert_eq!(bits(got.as_slice()), bits(expected.as_slice()));
+
+        // y += Jᵀ f for a Jacobian whose columns past `active` are zero, with y zero there.
+        let mut j = j;
+        j.columns_mut(active, n - active).fill(0.0);
+        let f = SVector::<Real, 6>::from_fn(|r, _| irregular(500 + r));
+        let y0 = na::DVector::<Real>::from_fn(n, |r, _| if r < active { irregular(600 + r) } else { 0.0 });
+        let mut expected = y0.clone();
+        expected.gemv_tr(1.0, &j, &f, 1.0);
+        let mut got = y0;
+        add_tr_product_column(&mut got, active, &j, &f);
+        assert_eq!(bits(got.as_slice()), bits(expected.as_slice()));
+    }
+
     /// The structured body quadforms equal the two dense `quadform`s with the 6 × 6 spatial
     /// mass matrices they replace.
     #[cfg(feature = "dim3")]
