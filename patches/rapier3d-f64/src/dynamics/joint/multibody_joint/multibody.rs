@@ -67,16 +67,16 @@ fn add_body_mass_quadforms(
     let m = na::Vector3::new(body_mass.x, body_mass.y, body_mass.z);
     let ld = mass.nrows();
     assert!(active <= ld && acc_mass.shape() == mass.shape());
-    let columns = || jacobian.as_slice().chunks_exact(SPATIAL_DIM).take(active);
+    let jacobian_columns = || columns(jacobian.as_slice(), SPATIAL_DIM, active);
     let (mass, acc_mass) = (mass.as_mut_slice(), acc_mass.as_mut_slice());
-    for (c, jc) in columns().enumerate() {
+    for (c, jc) in jacobian_columns().enumerate() {
         let mv = na::Vector3::new(jc[0], jc[1], jc[2]).component_mul(&m);
         let jw = na::Vector3::new(jc[3], jc[4], jc[5]);
         let iw = inertia * jw;
         let aw = augmented_inertia * jw;
         let mass_c = &mut mass[c * ld..c * ld + active];
         let acc_mass_c = &mut acc_mass[c * ld..c * ld + active];
-        for ((jr, m_rc), acc_rc) in columns().zip(mass_c).zip(acc_mass_c) {
+        for ((jr, m_rc), acc_rc) in jacobian_columns().zip(mass_c).zip(acc_mass_c) {
             // nalgebra's `dot` of 3-vectors: (p0 + p1) + p2.
             let linear = jr[0] * mv.x + jr[1] * mv.y + jr[2] * mv.z;
             *m_rc += linear + (jr[3] * iw.x + jr[4] * iw.y + jr[5] * iw.z);
@@ -110,6 +110,19 @@ fn add_body_mass_quadforms(
     );
 }
 
+/// The first `n` columns of a column-major buffer of `rows` rows, one slice each (an exact-size
+/// iterator, which the compiler turns into a counted loop when zipped with others).
+#[inline(always)]
+fn columns(data: &[Real], rows: usize, n: usize) -> core::slice::ChunksExact<'_, Real> {
+    data[..n * rows].chunks_exact(rows)
+}
+
+/// [`columns`], mutable.
+#[inline(always)]
+fn columns_mut(data: &mut [Real], rows: usize, n: usize) -> core::slice::ChunksExactMut<'_, Real> {
+    data[..n * rows].chunks_exact_mut(rows)
+}
+
 /// `y ← alpha · a · x + beta · y` for one column `y` (its first `R` entries) and one column
 /// `x` (its first `C`), with the arithmetic of nalgebra's `gemm` on a column: `y` accumulates
 /// the columns of `a` in order, each as `(alpha · a[i, k]) · x[k]`, and `beta = 0` ignores the
@@ -140,22 +153,21 @@ fn gemv_column<const R: usize, const C: usize>(
     }
 }
 
-/// [`gemv_column`] on the first `ncols` columns of two column-major buffers whose columns
-/// are `y_stride` and `x_stride` entries apart (the buffers start at the first row used):
-/// nalgebra's `y.gemm(alpha, a, x, beta)` on those columns, bit for bit.
+/// [`gemv_column`] on the first `ncols` columns of two column-major buffers of `y_rows` and
+/// `x_rows` rows, on their rows from `y_row` and `x_row`: nalgebra's `y.gemm(alpha, a, x,
+/// beta)` on those rows and columns, bit for bit.
 #[inline(always)]
 fn gemm_columns<const R: usize, const C: usize>(
-    y: &mut [Real],
-    y_stride: usize,
+    (y, y_rows, y_row): (&mut [Real], usize, usize),
     alpha: Real,
     a: &SMatrix<Real, R, C>,
-    x: &[Real],
-    x_stride: usize,
+    (x, x_rows, x_row): (&[Real], usize, usize),
     ncols: usize,
     beta: Real,
 ) {
-    for j in 0..ncols {
-        gemv_column(&mut y[j * y_stride..], alpha, a, &x[j * x_stride..], beta);
+    let pairs = columns_mut(y, y_rows, ncols).zip(columns(x, x_rows, ncols));
+    for (yc, xc) in pairs {
+        gemv_column(&mut yc[y_row..], alpha, a, &xc[x_row..], beta);
     }
 }
 
@@ -167,9 +179,9 @@ fn gemm_columns<const R: usize, const C: usize>(
 fn add_tr_products<const K: usize>(y: &mut DMatrix<Real>, n: usize, a: &[Real], b: &[Real]) {
     let ld = y.nrows();
     let y = y.as_mut_slice();
-    for (c, bc) in b.chunks_exact(K).take(n).enumerate() {
+    for (c, bc) in columns(b, K, n).enumerate() {
         let yc = &mut y[c * ld..c * ld + n];
-        for (yrc, ar) in yc.iter_mut().zip(a.chunks_exact(K)) {
+        for (yrc, ar) in yc.iter_mut().zip(columns(a, K, n)) {
             let mut dot = 0.0;
             for k in 0..K {
                 dot += ar[k] * bc[k];
@@ -193,8 +205,8 @@ fn add_tr_product_column(
     jacobian: &Jacobian<Real>,
     f: &SVector<Real, SPATIAL_DIM>,
 ) {
-    let columns = jacobian.as_slice().chunks_exact(SPATIAL_DIM);
-    for (yc, jc) in y.as_mut_slice()[..active].iter_mut().zip(columns) {
+    let jacobian_columns = columns(jacobian.as_slice(), SPATIAL_DIM, active);
+    for (yc, jc) in y.as_mut_slice()[..active].iter_mut().zip(jacobian_columns) {
         let mut dot = 0.0;
         for k in 0..SPATIAL_DIM {
             dot += jc[k] * f[k];
@@ -974,12 +986,10 @@ impl Multibody {
                     let parent_active = parent_link.assembly_id + parent_link.joint.ndofs();
                     let shift_tr = vect_to_na(link.shift02).gcross_matrix_tr();
                     gemm_columns(
-                        link_j.as_mut_slice(),
-                        SPATIAL_DIM,
+                        (link_j.as_mut_slice(), SPATIAL_DIM, 0),
                         1.0,
                         &shift_tr,
-                        &parent_j.as_slice()[DIM..],
-                        SPATIAL_DIM,
+                        (parent_j.as_slice(), SPATIAL_DIM, DIM),
                         parent_active,
                         1.0,
                     );
@@ -1004,7 +1014,7 @@ impl Multibody {
                 let active = link.assembly_id + ndofs;
                 let link_j = &mut self.body_jacobians[i];
                 let shift_tr = vect_to_na(link.shift23).gcross_matrix_tr();
-                for column in link_j.as_mut_slice().chunks_exact_mut(SPATIAL_DIM).take(active) {
+                for column in columns_mut(link_j.as_mut_slice(), SPATIAL_DIM, active) {
                     let (v, w) = column.split_at_mut(DIM);
                     gemv_column(v, 1.0, &shift_tr, w, 1.0);
                 }
@@ -1152,15 +1162,12 @@ impl Multibody {
                 // Column by column, each product as nalgebra's `gemm` of the whole leading
                 // `active` columns would compute it (`gemv_column`); a column's products
                 // read other matrices only, so their order across columns is free.
-                let columns = coriolis_v
-                    .as_mut_slice()
-                    .chunks_exact_mut(DIM)
-                    .zip(coriolis_w.as_mut_slice().chunks_exact_mut(ANG_DIM))
-                    .zip(parent_coriolis_w.as_slice().chunks_exact(ANG_DIM))
-                    .zip(parent_j.as_slice().chunks_exact(SPATIAL_DIM))
-                    .take(active)
+                let link_columns = columns_mut(coriolis_v.as_mut_slice(), DIM, active)
+                    .zip(columns_mut(coriolis_w.as_mut_slice(), ANG_DIM, active))
+                    .zip(columns(parent_coriolis_w.as_slice(), ANG_DIM, active))
+                    .zip(columns(parent_j.as_slice(), SPATIAL_DIM, active))
                     .enumerate();
-                for (j, (((cv, _cw), parent_cw), parent_jc)) in columns {
+                for (j, (((cv, _cw), parent_cw), parent_jc)) in link_columns {
                     let parent_jw = &parent_jc[DIM..];
                     gemv_column(cv, 1.0, &shift_cross_tr, parent_cw, 1.0);
                     gemv_column(cv, 1.0, &parent_j_w_factor, parent_jw, 1.0);
@@ -1197,14 +1204,11 @@ impl Multibody {
             // Column by column as above, then melded with the mass: the linear rows of
             // `i_coriolis_dt` are `coriolis_v` scaled row by row by the mass times dt, the
             // angular ones `dt · inertia · coriolis_w`.
-            let columns = coriolis_v
-                .as_mut_slice()
-                .chunks_exact_mut(DIM)
-                .zip(coriolis_w.as_slice().chunks_exact(ANG_DIM))
-                .zip(rb_j.as_slice().chunks_exact(SPATIAL_DIM))
-                .zip(self.i_coriolis_dt.as_mut_slice().chunks_exact_mut(SPATIAL_DIM))
-                .take(active);
-            for (((cv, cw), rb_jc), out) in columns {
+            let link_columns = columns_mut(coriolis_v.as_mut_slice(), DIM, active)
+                .zip(columns(coriolis_w.as_slice(), ANG_DIM, active))
+                .zip(columns(rb_j.as_slice(), SPATIAL_DIM, active))
+                .zip(columns_mut(self.i_coriolis_dt.as_mut_slice(), SPATIAL_DIM, active));
+            for (((cv, cw), rb_jc), out) in link_columns {
                 gemv_column(cv, 1.0, &shift_cross_tr, cw, 1.0);
                 gemv_column(cv, 1.0, &rb_j_w_factor, &rb_jc[DIM..], 1.0);
                 for k in 0..DIM {
@@ -2144,7 +2148,7 @@ mod test {
                 beta,
             );
             let mut got = y0.clone();
-            gemm_columns(got.as_mut_slice(), 3, alpha, &a, &x.as_slice()[3..], 6, active, beta);
+            gemm_columns((got.as_mut_slice(), 3, 0), alpha, &a, (x.as_slice(), 6, 3), active, beta);
             assert_eq!(bits(got.as_slice()), bits(expected.as_slice()));
 
             // In place on one 6 × n matrix: rows 0..3 += a · rows 3..6.
