@@ -169,7 +169,8 @@ pub enum RecordError {
         /// What failed underneath.
         source: std::io::Error,
     },
-    /// A message could not be encoded.
+    /// A message could not be encoded. Not returned any more (messages are encoded into a
+    /// growing buffer, which cannot run out of room); kept so matches on it still compile.
     #[error("{path}: encoding a message on {topic}: {message}")]
     Encode {
         /// The file.
@@ -403,19 +404,17 @@ impl Out {
     fn log<T: prost::Message>(
         &mut self,
         channel: u16,
-        topic: &'static str,
         msg: &T,
         log_time: u64,
     ) -> Result<(), RecordError> {
         let mut buf = std::mem::take(&mut self.buf);
         buf.clear();
-        let written = prost::Message::encode(msg, &mut buf)
-            .map_err(|e| RecordError::Encode {
-                path: self.path.clone(),
-                topic,
-                message: e.to_string(),
-            })
-            .and_then(|()| self.write_message(channel, log_time, &buf));
+        // `encode_raw`, not `encode`: `encode` first walks the whole message for its length
+        // only to compare it with the room left in the buffer, and a `Vec` grows as needed
+        // (the nested messages' lengths are still computed, as the wire format needs them).
+        // The bytes are the same.
+        prost::Message::encode_raw(msg, &mut buf);
+        let written = self.write_message(channel, log_time, &buf);
         self.buf = buf;
         written
     }
@@ -444,13 +443,13 @@ impl Out {
 
     /// Encodes and writes one tick's messages, in the order of the per-tick topics.
     fn write_tick(&mut self, ch: &Channels, ns: u64, m: &Messages) -> Result<(), RecordError> {
-        self.log(ch.tf, TOPIC_TF, &m.tf, ns)?;
-        self.log(ch.joint_states, TOPIC_JOINT_STATES, &m.joint_states, ns)?;
-        self.log(ch.command, TOPIC_COMMAND, &m.command, ns)?;
-        self.log(ch.tasks, TOPIC_TASKS, &m.tasks, ns)?;
-        self.log(ch.distances, TOPIC_DISTANCES, &m.distances, ns)?;
-        self.log(ch.priority, TOPIC_PRIORITY, &m.priority, ns)?;
-        self.log(ch.desired, TOPIC_DESIRED, &m.desired, ns)
+        self.log(ch.tf, &m.tf, ns)?;
+        self.log(ch.joint_states, &m.joint_states, ns)?;
+        self.log(ch.command, &m.command, ns)?;
+        self.log(ch.tasks, &m.tasks, ns)?;
+        self.log(ch.distances, &m.distances, ns)?;
+        self.log(ch.priority, &m.priority, ns)?;
+        self.log(ch.desired, &m.desired, ns)
     }
 
     fn metadata(
@@ -650,7 +649,7 @@ fn write_static(
     let urdf = RobotDescription {
         data: setup.urdf_text.to_string(),
     };
-    out.log(ch, TOPIC_ROBOT_DESCRIPTION, &urdf, t0)?;
+    out.log(ch, &urdf, t0)?;
 
     let branches = kinematics::branches(setup.robot, setup.chain);
     let drawn: Vec<String> = frame_names
@@ -665,7 +664,7 @@ fn write_static(
             deletions: Vec::new(),
             entities,
         };
-        out.log(ch, TOPIC_SCENE_ROBOT, &update, t0)?;
+        out.log(ch, &update, t0)?;
     }
 
     let entities =
@@ -675,7 +674,7 @@ fn write_static(
         deletions: Vec::new(),
         entities,
     };
-    out.log(ch, TOPIC_SCENE_OBSTACLES, &update, t0)?;
+    out.log(ch, &update, t0)?;
 
     if let Some(path_entity) = scene::path_entity(setup.path, stamp) {
         let ch = out.channel::<SceneUpdate>(TOPIC_SCENE_PATH)?;
@@ -683,7 +682,7 @@ fn write_static(
             deletions: Vec::new(),
             entities: vec![path_entity],
         };
-        out.log(ch, TOPIC_SCENE_PATH, &update, t0)?;
+        out.log(ch, &update, t0)?;
     }
     Ok(skipped_meshes)
 }
