@@ -65,18 +65,22 @@ fn add_body_mass_quadforms(
     augmented_inertia: na::Matrix3<Real>,
 ) {
     let m = na::Vector3::new(body_mass.x, body_mass.y, body_mass.z);
-    for c in 0..active {
-        let jc = jacobian.column(c);
-        let mv = jc.fixed_rows::<3>(0).component_mul(&m);
-        let jw = jc.fixed_rows::<3>(3);
+    let ld = mass.nrows();
+    assert!(active <= ld && acc_mass.shape() == mass.shape());
+    let jacobian_columns = || columns(jacobian.as_slice(), SPATIAL_DIM, active);
+    let (mass, acc_mass) = (mass.as_mut_slice(), acc_mass.as_mut_slice());
+    for (c, jc) in jacobian_columns().enumerate() {
+        let mv = na::Vector3::new(jc[0], jc[1], jc[2]).component_mul(&m);
+        let jw = na::Vector3::new(jc[3], jc[4], jc[5]);
         let iw = inertia * jw;
         let aw = augmented_inertia * jw;
-        for r in 0..active {
-            let jr = jacobian.column(r);
-            let linear = jr.fixed_rows::<3>(0).dot(&mv);
-            let jwr = jr.fixed_rows::<3>(3);
-            mass[(r, c)] += linear + jwr.dot(&iw);
-            acc_mass[(r, c)] += linear + jwr.dot(&aw);
+        let mass_c = &mut mass[c * ld..c * ld + active];
+        let acc_mass_c = &mut acc_mass[c * ld..c * ld + active];
+        for ((jr, m_rc), acc_rc) in jacobian_columns().zip(mass_c).zip(acc_mass_c) {
+            // nalgebra's `dot` of 3-vectors: (p0 + p1) + p2.
+            let linear = jr[0] * mv.x + jr[1] * mv.y + jr[2] * mv.z;
+            *m_rc += linear + (jr[3] * iw.x + jr[4] * iw.y + jr[5] * iw.z);
+            *acc_rc += linear + (jr[3] * aw.x + jr[4] * aw.y + jr[5] * aw.z);
         }
     }
 }
@@ -104,6 +108,111 @@ fn add_body_mass_quadforms(
         &j,
         1.0,
     );
+}
+
+/// The first `n` columns of a column-major buffer of `rows` rows, one slice each (an exact-size
+/// iterator, which the compiler turns into a counted loop when zipped with others).
+#[inline(always)]
+fn columns(data: &[Real], rows: usize, n: usize) -> core::slice::ChunksExact<'_, Real> {
+    data[..n * rows].chunks_exact(rows)
+}
+
+/// [`columns`], mutable.
+#[inline(always)]
+fn columns_mut(data: &mut [Real], rows: usize, n: usize) -> core::slice::ChunksExactMut<'_, Real> {
+    data[..n * rows].chunks_exact_mut(rows)
+}
+
+/// `y ← alpha · a · x + beta · y` for one column `y` (its first `R` entries) and one column
+/// `x` (its first `C`), with the arithmetic of nalgebra's `gemm` on a column: `y` accumulates
+/// the columns of `a` in order, each as `(alpha · a[i, k]) · x[k]`, and `beta = 0` ignores the
+/// previous `y`. The results are the same bit for bit; the multibody calls it on columns of
+/// dynamically sized matrices, where nalgebra's `gemm` builds a view, checks the shapes and
+/// takes the strides for each column and each column of `a`.
+#[inline(always)]
+fn gemv_column<const R: usize, const C: usize>(
+    y: &mut [Real],
+    alpha: Real,
+    a: &SMatrix<Real, R, C>,
+    x: &[Real],
+    beta: Real,
+) {
+    let y = &mut y[..R];
+    let x = &x[..C];
+    for i in 0..R {
+        let first = alpha * a[(i, 0)] * x[0];
+        let mut yi = if beta == 0.0 {
+            first
+        } else {
+            first + beta * y[i]
+        };
+        for k in 1..C {
+            yi += alpha * a[(i, k)] * x[k];
+        }
+        y[i] = yi;
+    }
+}
+
+/// [`gemv_column`] on the first `ncols` columns of two column-major buffers of `y_rows` and
+/// `x_rows` rows, on their rows from `y_row` and `x_row`: nalgebra's `y.gemm(alpha, a, x,
+/// beta)` on those rows and columns, bit for bit.
+#[inline(always)]
+fn gemm_columns<const R: usize, const C: usize>(
+    (y, y_rows, y_row): (&mut [Real], usize, usize),
+    alpha: Real,
+    a: &SMatrix<Real, R, C>,
+    (x, x_rows, x_row): (&[Real], usize, usize),
+    ncols: usize,
+    beta: Real,
+) {
+    let pairs = columns_mut(y, y_rows, ncols).zip(columns(x, x_rows, ncols));
+    for (yc, xc) in pairs {
+        gemv_column(&mut yc[y_row..], alpha, a, &xc[x_row..], beta);
+    }
+}
+
+/// `y[r, c] += Σ_k a[k, r] · b[k, c]` for `r, c < n`, where the columns of `a` and `b` are
+/// `K`-vectors stored one after the other: nalgebra's `y.gemm_tr(1.0, a, b, 1.0)` on the
+/// leading `n × n` block, bit for bit (each entry a dot product summed from zero in order of
+/// `k`, as nalgebra's `dot` does for vectors of more than four entries).
+#[inline(always)]
+fn add_tr_products<const K: usize>(y: &mut DMatrix<Real>, n: usize, a: &[Real], b: &[Real]) {
+    let ld = y.nrows();
+    let y = y.as_mut_slice();
+    for (c, bc) in columns(b, K, n).enumerate() {
+        let yc = &mut y[c * ld..c * ld + n];
+        for (yrc, ar) in yc.iter_mut().zip(columns(a, K, n)) {
+            let mut dot = 0.0;
+            for k in 0..K {
+                dot += ar[k] * bc[k];
+            }
+            *yrc = dot + *yrc;
+        }
+    }
+}
+
+/// `y += Jᵀ f` for a body's Jacobian `J` and a spatial force `f`, where the columns of `J`
+/// past `active` are zero (assembly ids are parent-first): nalgebra's
+/// `y.gemv_tr(1.0, J, f, 1.0)` bit for bit, without the zero columns. The multibody adds the
+/// bodies parent first, so the entries past a body's `active` columns belong to the DoFs of
+/// later bodies and are still zero: there the skipped products (zeros, for a finite `f`)
+/// would add zeros to zeros. Each entry is a dot product summed from zero in order of the
+/// rows, as nalgebra's `dot` does for vectors of more than four entries.
+#[inline(always)]
+fn add_tr_product_column(
+    y: &mut DVector,
+    active: usize,
+    jacobian: &Jacobian<Real>,
+    f: &SVector<Real, SPATIAL_DIM>,
+) {
+    let jacobian_columns = columns(jacobian.as_slice(), SPATIAL_DIM, active);
+    for (yc, jc) in y.as_mut_slice()[..active].iter_mut().zip(jacobian_columns) {
+        let mut dot = 0.0;
+        for k in 0..SPATIAL_DIM {
+            dot += jc[k] * f[k];
+        }
+        *yc = dot + *yc;
+    }
 }
 
 /// A holonomic coupling between two generalized coordinates of a single
@@ -615,7 +724,7 @@ impl Multibody {
             return; // Nothing to do.
         }
 
-        self.accelerations.fill(0.0);
+        self.accelerations.as_mut_slice().fill(0.0);
 
         // If there is significant movement, the semi-implicit coriolis term
         // occasionally cause instabilities due to the matrix being near singular.
@@ -684,20 +793,21 @@ impl Multibody {
                 rb.forces.force - rb_mass * acc.linvel,
                 rb.forces.torque - gyroscopic - rb_inertia * acc.angvel,
             );
-            self.accelerations.gemv_tr(
-                1.0,
+            let active = link.assembly_id + link.joint.ndofs();
+            add_tr_product_column(
+                &mut self.accelerations,
+                active,
                 &self.body_jacobians[i],
                 external_forces.as_vector(),
-                1.0,
             );
 
             if check_implicit_coriolis_divergence {
                 let applied_forces = Force::new(rb.forces.force, rb.forces.torque);
-                pos_forces.gemv_tr(
-                    1.0,
+                add_tr_product_column(
+                    &mut pos_forces,
+                    active,
                     &self.body_jacobians[i],
                     applied_forces.as_vector(),
-                    1.0,
                 );
             }
         }
@@ -808,8 +918,8 @@ impl Multibody {
                 // Last-chance check: if all else fails, just clear the accelerations vector
                 // instead of breaking the simulation. Hopefully it will get back to a
                 // sane result in a close timestep.
-                if !self.accelerations.iter().all(|x| x.is_finite()) {
-                    self.accelerations.fill(0.0);
+                if !self.accelerations.as_slice().iter().all(|x| x.is_finite()) {
+                    self.accelerations.as_mut_slice().fill(0.0);
                 }
             }
         }
@@ -867,25 +977,25 @@ impl Multibody {
                 parent_to_world = parent_link.local_to_world;
 
                 let (link_j, parent_j) = self.body_jacobians.index_mut_const(i, parent_id);
-                link_j.copy_from(parent_j);
+                link_j.as_mut_slice().copy_from_slice(parent_j.as_slice());
 
                 {
                     // The parent's columns past its own DoFs are zero (assembly ids are
                     // parent-first): the product needs only the columns up to the parent's.
+                    // `link_j_v += shift_tr · parent_j_w` on those columns.
                     let parent_active = parent_link.assembly_id + parent_link.joint.ndofs();
-                    let mut link_j_v = link_j.fixed_rows_mut::<DIM>(0);
-                    let parent_j_w = parent_j.fixed_rows::<ANG_DIM>(DIM);
-
                     let shift_tr = vect_to_na(link.shift02).gcross_matrix_tr();
-                    link_j_v.columns_mut(0, parent_active).gemm(
+                    gemm_columns(
+                        (link_j.as_mut_slice(), SPATIAL_DIM, 0),
                         1.0,
                         &shift_tr,
-                        &parent_j_w.columns(0, parent_active),
+                        (parent_j.as_slice(), SPATIAL_DIM, DIM),
+                        parent_active,
                         1.0,
                     );
                 }
             } else {
-                self.body_jacobians[i].fill(0.0);
+                self.body_jacobians[i].as_mut_slice().fill(0.0);
                 parent_to_world = Pose::IDENTITY;
             }
 
@@ -900,17 +1010,14 @@ impl Multibody {
             link_j_part += link_joint_j;
 
             {
+                // `link_j_v += shift_tr · link_j_w` on the columns up to the link's own.
                 let active = link.assembly_id + ndofs;
                 let link_j = &mut self.body_jacobians[i];
-                let (mut link_j_v, link_j_w) =
-                    link_j.rows_range_pair_mut(0..DIM, DIM..DIM + ANG_DIM);
                 let shift_tr = vect_to_na(link.shift23).gcross_matrix_tr();
-                link_j_v.columns_mut(0, active).gemm(
-                    1.0,
-                    &shift_tr,
-                    &link_j_w.columns(0, active),
-                    1.0,
-                );
+                for column in columns_mut(link_j.as_mut_slice(), SPATIAL_DIM, active) {
+                    let (v, w) = column.split_at_mut(DIM);
+                    gemv_column(v, 1.0, &shift_tr, w, 1.0);
+                }
             }
         }
     }
@@ -925,8 +1032,8 @@ impl Multibody {
             self.augmented_mass = DMatrix::zeros(self.ndofs, self.ndofs);
             self.acc_augmented_mass = DMatrix::zeros(self.ndofs, self.ndofs);
         } else {
-            self.augmented_mass.fill(0.0);
-            self.acc_augmented_mass.fill(0.0);
+            self.augmented_mass.as_mut_slice().fill(0.0);
+            self.acc_augmented_mass.as_mut_slice().fill(0.0);
         }
 
         self.augmented_mass_indices.clear();
@@ -1001,7 +1108,6 @@ impl Multibody {
              *
              */
             let rb_j = &self.body_jacobians[i];
-            let rb_j_w = rb_j.fixed_rows::<ANG_DIM>(DIM);
 
             let ndofs = link.joint.ndofs();
 
@@ -1010,23 +1116,20 @@ impl Multibody {
                 let parent_link = &self.links[parent_id];
                 let parent_rb = &bodies[parent_link.rigid_body];
                 let parent_j = &self.body_jacobians[parent_id];
-                let parent_j_w = parent_j.fixed_rows::<ANG_DIM>(DIM);
                 let parent_w = SimdAngVector::<Real>::from(parent_rb.vels.angvel).gcross_matrix();
 
                 let (coriolis_v, parent_coriolis_v) = self.coriolis_v.index_mut2(i, parent_id);
                 let (coriolis_w, parent_coriolis_w) = self.coriolis_w.index_mut2(i, parent_id);
 
-                coriolis_v.copy_from(parent_coriolis_v);
-                coriolis_w.copy_from(parent_coriolis_w);
+                coriolis_v
+                    .as_mut_slice()
+                    .copy_from_slice(parent_coriolis_v.as_slice());
+                coriolis_w
+                    .as_mut_slice()
+                    .copy_from_slice(parent_coriolis_w.as_slice());
 
                 // [c1 - c0].gcross() * (JDot + JDot/u * qdot)"
                 let shift_cross_tr = vect_to_na(link.shift02).gcross_matrix_tr();
-                coriolis_v.columns_mut(0, active).gemm(
-                    1.0,
-                    &shift_cross_tr,
-                    &parent_coriolis_w.columns(0, active),
-                    1.0,
-                );
 
                 // JDot (but the 2.0 originates from the sum of two identical terms in JDot and JDot/u * gdot)
                 let dvel_cross = vect_to_na(
@@ -1038,90 +1141,81 @@ impl Multibody {
                 let parent_j_w_factor = dvel_cross
                     + vect_to_na(link.joint_velocity.linvel).gcross_matrix_tr()
                     + parent_w * shift_cross_tr;
-                coriolis_v.columns_mut(0, active).gemm(
-                    1.0,
-                    &parent_j_w_factor,
-                    &parent_j_w.columns(0, active),
-                    1.0,
-                );
 
                 #[cfg(feature = "dim3")]
-                {
-                    let vel_wrt_joint_w = vect_to_na(link.joint_velocity.angvel).gcross_matrix();
-                    coriolis_w.columns_mut(0, active).gemm(
-                        -1.0,
-                        &vel_wrt_joint_w,
-                        &parent_j_w.columns(0, active),
-                        1.0,
-                    );
-                }
+                let vel_wrt_joint_w = vect_to_na(link.joint_velocity.angvel).gcross_matrix();
 
                 // JDot (but the 2.0 originates from the sum of two identical terms in JDot and JDot/u * gdot)
-                if !link.joint.kinematic {
-                    let mut coriolis_v_part = coriolis_v.columns_mut(link.assembly_id, ndofs);
-
-                    let mut tmp1 = SMatrix::<Real, SPATIAL_DIM, SPATIAL_DIM>::zeros();
+                let mut tmp1 = SMatrix::<Real, SPATIAL_DIM, SPATIAL_DIM>::zeros();
+                let joint_columns = if link.joint.kinematic {
+                    0..0
+                } else {
                     let mut rb_joint_j = tmp1.columns_mut(0, ndofs);
                     link.joint.jacobian(
                         &(parent_link.local_to_world.rotation
                             * link.joint.data.local_frame1.rotation),
                         &mut rb_joint_j,
                     );
+                    link.assembly_id..link.assembly_id + ndofs
+                };
 
-                    let rb_joint_j_v = rb_joint_j.fixed_rows::<DIM>(0);
-                    coriolis_v_part.gemm(2.0, &parent_w, &rb_joint_j_v, 1.0);
-
+                // Column by column, each product as nalgebra's `gemm` of the whole leading
+                // `active` columns would compute it (`gemv_column`); a column's products
+                // read other matrices only, so their order across columns is free.
+                let link_columns = columns_mut(coriolis_v.as_mut_slice(), DIM, active)
+                    .zip(columns_mut(coriolis_w.as_mut_slice(), ANG_DIM, active))
+                    .zip(columns(parent_coriolis_w.as_slice(), ANG_DIM, active))
+                    .zip(columns(parent_j.as_slice(), SPATIAL_DIM, active))
+                    .enumerate();
+                for (j, (((cv, _cw), parent_cw), parent_jc)) in link_columns {
+                    let parent_jw = &parent_jc[DIM..];
+                    gemv_column(cv, 1.0, &shift_cross_tr, parent_cw, 1.0);
+                    gemv_column(cv, 1.0, &parent_j_w_factor, parent_jw, 1.0);
                     #[cfg(feature = "dim3")]
-                    {
-                        let rb_joint_j_w = rb_joint_j.fixed_rows::<ANG_DIM>(DIM);
-                        let mut coriolis_w_part = coriolis_w.columns_mut(link.assembly_id, ndofs);
-                        coriolis_w_part.gemm(1.0, &parent_w, &rb_joint_j_w, 1.0);
+                    gemv_column(_cw, -1.0, &vel_wrt_joint_w, parent_jw, 1.0);
+
+                    // The link's own columns: `2 parent_w J_v` and `parent_w J_w` of its joint.
+                    if joint_columns.contains(&j) {
+                        let k = (j - link.assembly_id) * SPATIAL_DIM;
+                        let rb_joint_jc = &tmp1.as_slice()[k..k + SPATIAL_DIM];
+                        gemv_column(cv, 2.0, &parent_w, rb_joint_jc, 1.0);
+                        #[cfg(feature = "dim3")]
+                        gemv_column(_cw, 1.0, &parent_w, &rb_joint_jc[DIM..], 1.0);
                     }
                 }
             } else {
-                self.coriolis_v[i].fill(0.0);
-                self.coriolis_w[i].fill(0.0);
+                self.coriolis_v[i].as_mut_slice().fill(0.0);
+                self.coriolis_w[i].as_mut_slice().fill(0.0);
             }
 
             let coriolis_v = &mut self.coriolis_v[i];
             let coriolis_w = &mut self.coriolis_w[i];
 
-            {
-                // [c3 - c2].gcross() * (JDot + JDot/u * qdot)
-                let shift_cross_tr = vect_to_na(link.shift23).gcross_matrix_tr();
-                coriolis_v.columns_mut(0, active).gemm(
-                    1.0,
-                    &shift_cross_tr,
-                    &coriolis_w.columns(0, active),
-                    1.0,
-                );
+            // [c3 - c2].gcross() * (JDot + JDot/u * qdot)
+            let shift_cross_tr = vect_to_na(link.shift23).gcross_matrix_tr();
+            // JDot, and JDot/u * qdot: both multiply `rb_j_w`, one product of their sum.
+            let dvel_cross = vect_to_na(rb.vels.angvel.gcross(link.shift23)).gcross_matrix_tr();
+            let rb_j_w_factor = dvel_cross
+                + SimdAngVector::<Real>::from(rb.vels.angvel).gcross_matrix() * shift_cross_tr;
+            let rb_mass_dt = vect_to_na(rb_mass * dt);
+            #[cfg(feature = "dim3")]
+            let rb_inertia_na = mat_to_na(rb_inertia);
 
-                // JDot, and JDot/u * qdot: both multiply `rb_j_w`, one product of their sum.
-                let dvel_cross = vect_to_na(rb.vels.angvel.gcross(link.shift23)).gcross_matrix_tr();
-                let rb_j_w_factor = dvel_cross
-                    + SimdAngVector::<Real>::from(rb.vels.angvel).gcross_matrix() * shift_cross_tr;
-                coriolis_v.columns_mut(0, active).gemm(
-                    1.0,
-                    &rb_j_w_factor,
-                    &rb_j_w.columns(0, active),
-                    1.0,
-                );
-            }
-
-            let coriolis_v = &mut self.coriolis_v[i];
-            let coriolis_w = &mut self.coriolis_w[i];
-
-            /*
-             * Meld with the mass matrix.
-             */
-            {
-                let mut i_coriolis_dt_v = self.i_coriolis_dt.fixed_rows_mut::<DIM>(0);
-                let mut i_coriolis_dt_v = i_coriolis_dt_v.columns_mut(0, active);
-                i_coriolis_dt_v.copy_from(&coriolis_v.columns(0, active));
-                let rb_mass_dt = vect_to_na(rb_mass * dt);
-                i_coriolis_dt_v
-                    .column_iter_mut()
-                    .for_each(|mut c| c.component_mul_assign(&rb_mass_dt));
+            // Column by column as above, then melded with the mass: the linear rows of
+            // `i_coriolis_dt` are `coriolis_v` scaled row by row by the mass times dt, the
+            // angular ones `dt · inertia · coriolis_w`.
+            let link_columns = columns_mut(coriolis_v.as_mut_slice(), DIM, active)
+                .zip(columns(coriolis_w.as_slice(), ANG_DIM, active))
+                .zip(columns(rb_j.as_slice(), SPATIAL_DIM, active))
+                .zip(columns_mut(self.i_coriolis_dt.as_mut_slice(), SPATIAL_DIM, active));
+            for (((cv, cw), rb_jc), out) in link_columns {
+                gemv_column(cv, 1.0, &shift_cross_tr, cw, 1.0);
+                gemv_column(cv, 1.0, &rb_j_w_factor, &rb_jc[DIM..], 1.0);
+                for k in 0..DIM {
+                    out[k] = cv[k] * rb_mass_dt[k];
+                }
+                #[cfg(feature = "dim3")]
+                gemv_column(&mut out[DIM..], dt, &rb_inertia_na, cw, 0.0);
             }
 
             #[cfg(feature = "dim2")]
@@ -1130,26 +1224,15 @@ impl Multibody {
                 // NOTE: this is just an axpy, but on row columns.
                 i_coriolis_dt_w.zip_apply(coriolis_w, |o, x| *o = x * dt * rb_inertia);
             }
-            #[cfg(feature = "dim3")]
-            {
-                let mut i_coriolis_dt_w = self.i_coriolis_dt.fixed_rows_mut::<ANG_DIM>(DIM);
-                i_coriolis_dt_w.columns_mut(0, active).gemm(
-                    dt,
-                    &mat_to_na(rb_inertia),
-                    &coriolis_w.columns(0, active),
-                    0.0,
-                );
-            }
 
-            // Columns past `active` of `rb_j` and of the Coriolis terms are zero, as above.
-            self.acc_augmented_mass
-                .view_mut((0, 0), (active, active))
-                .gemm_tr(
-                    1.0,
-                    &rb_j.columns(0, active),
-                    &self.i_coriolis_dt.columns(0, active),
-                    1.0,
-                );
+            // Columns past `active` of `rb_j` and of the Coriolis terms are zero, as above:
+            // `acc_augmented_mass += rb_jᵀ · i_coriolis_dt` on the leading `active` block.
+            add_tr_products::<SPATIAL_DIM>(
+                &mut self.acc_augmented_mass,
+                active,
+                rb_j.as_slice(),
+                self.i_coriolis_dt.as_slice(),
+            );
         }
 
         /*
@@ -2032,6 +2115,81 @@ mod test {
         RigidBodySet, SoftBodySet,
     };
     use na::{DVector, RowDVector};
+
+    /// Deterministic, irregular values (no exact zeros, mixed signs and magnitudes).
+    #[cfg(feature = "dim3")]
+    fn irregular(k: usize) -> Real {
+        let x = ((k * 37 + 11) as Real * 0.618_033_988_7).sin();
+        x * (1.0 + (k % 5) as Real * 3.3) + 1.0e-3 * (k as Real).cos()
+    }
+
+    /// The column kernels give nalgebra's `gemm`, `gemm_tr` and `gemv_tr` bit for bit, on the
+    /// shapes the multibody uses: 3 × 3 factors on the rows of 3 × n and 6 × n matrices (with
+    /// the scalings and `beta = 0` it uses), and the transposed products of body Jacobians.
+    #[cfg(feature = "dim3")]
+    #[test]
+    fn column_kernels_match_nalgebra_bit_for_bit() {
+        use super::{
+            Jacobian, add_tr_product_column, add_tr_products, gemm_columns, gemv_column,
+        };
+        use na::{DMatrix, Matrix3, Matrix3xX, SVector};
+        let bits = |m: &[Real]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (n, active) = (7, 5);
+        let a = Matrix3::from_fn(|r, c| irregular(100 + 3 * r + c));
+        for (alpha, beta) in [(1.0, 1.0), (-1.0, 1.0), (2.0, 1.0), (1.0e-3, 0.0), (0.7, 1.3)] {
+            // 3 × n += a · (rows 3..6 of a 6 × n), as `coriolis_v += factor · J_w`.
+            let x = Jacobian::<Real>::from_fn(n, |r, c| irregular(7 * r + c));
+            let y0 = Matrix3xX::<Real>::from_fn(n, |r, c| irregular(50 + 5 * r + c));
+            let mut expected = y0.clone();
+            expected.columns_mut(0, active).gemm(
+                alpha,
+                &a,
+                &x.fixed_rows::<3>(3).columns(0, active),
+                beta,
+            );
+            let mut got = y0.clone();
+            gemm_columns((got.as_mut_slice(), 3, 0), alpha, &a, (x.as_slice(), 6, 3), active, beta);
+            assert_eq!(bits(got.as_slice()), bits(expected.as_slice()));
+
+            // In place on one 6 × n matrix: rows 0..3 += a · rows 3..6.
+            let mut expected = x.clone();
+            let (mut v, w) = expected.rows_range_pair_mut(0..3, 3..6);
+            v.columns_mut(0, active)
+                .gemm(alpha, &a, &w.columns(0, active), beta);
+            let mut got = x.clone();
+            for column in got.as_mut_slice().chunks_exact_mut(6).take(active) {
+                let (v, w) = column.split_at_mut(3);
+                gemv_column(v, alpha, &a, w, beta);
+            }
+            assert_eq!(bits(got.as_slice()), bits(expected.as_slice()));
+        }
+
+        // acc += Jᵀ · B on the leading active × active block.
+        let j = Jacobian::<Real>::from_fn(n, |r, c| irregular(200 + 7 * r + c));
+        let b = Jacobian::<Real>::from_fn(n, |r, c| irregular(300 + 5 * r + c));
+        let start = DMatrix::<Real>::from_fn(n, n, |r, c| irregular(400 + 11 * r + c));
+        let mut expected = start.clone();
+        expected.view_mut((0, 0), (active, active)).gemm_tr(
+            1.0,
+            &j.columns(0, active),
+            &b.columns(0, active),
+            1.0,
+        );
+        let mut got = start;
+        add_tr_products::<6>(&mut got, active, j.as_slice(), b.as_slice());
+        assert_eq!(bits(got.as_slice()), bits(expected.as_slice()));
+
+        // y += Jᵀ f for a Jacobian whose columns past `active` are zero, with y zero there.
+        let mut j = j;
+        j.columns_mut(active, n - active).fill(0.0);
+        let f = SVector::<Real, 6>::from_fn(|r, _| irregular(500 + r));
+        let y0 = na::DVector::<Real>::from_fn(n, |r, _| if r < active { irregular(600 + r) } else { 0.0 });
+        let mut expected = y0.clone();
+        expected.gemv_tr(1.0, &j, &f, 1.0);
+        let mut got = y0;
+        add_tr_product_column(&mut got, active, &j, &f);
+        assert_eq!(bits(got.as_slice()), bits(expected.as_slice()));
+    }
 
     /// The structured body quadforms equal the two dense `quadform`s with the 6 × 6 spatial
     /// mass matrices they replace.
