@@ -5,26 +5,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use priority::{Damping, Solver, SolverKind, Stack};
 use std::hint::black_box;
 
-/// A deterministic pseudo-random stack (SplitMix64, entries uniform in [-1, 1)).
-fn stack(n: usize, dims: &[usize], seed: u64) -> Stack {
-    let mut state = seed;
-    let mut next = move || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
-    let m: usize = dims.iter().sum();
-    let mut s = Stack::new(n, m, dims.len());
-    for &d in dims {
-        let (mut a, mut b) = s.push_rows(d).unwrap();
-        a.iter_mut().for_each(|v| *v = next());
-        b.iter_mut().for_each(|v| *v = next());
-    }
-    s
-}
+mod stacks;
+use stacks::stack;
 
 /// The seed stack with task 0's rows scaled to singular values near (1, 0.5, 0.01): below the
 /// damping threshold, so its pivot is damped: Siciliano–Slotine by its SVD (Jacobi), the TPM by

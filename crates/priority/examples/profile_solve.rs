@@ -14,26 +14,9 @@
 use priority::{Damping, Solver, SolverKind, Stack};
 use std::hint::black_box;
 
-/// The bench's pseudo-random stack (SplitMix64, entries uniform in [-1, 1)).
-fn stack(n: usize, dims: &[usize], seed: u64) -> Stack {
-    let mut state = seed;
-    let mut next = move || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
-    let m: usize = dims.iter().sum();
-    let mut s = Stack::new(n, m, dims.len());
-    for &d in dims {
-        let (mut a, mut b) = s.push_rows(d).expect("room for the task");
-        a.iter_mut().for_each(|v| *v = next());
-        b.iter_mut().for_each(|v| *v = next());
-    }
-    s
-}
+#[path = "../benches/stacks/mod.rs"]
+mod stacks;
+use stacks::stack;
 
 fn main() {
     let mut args = std::env::args().skip(1);

@@ -14,6 +14,11 @@ mod stack;
 mod tpm;
 mod vocabulary;
 
+// The solve bench's pseudo-random stacks, for the unit tests too.
+#[cfg(test)]
+#[path = "../benches/stacks/mod.rs"]
+mod bench_stacks;
+
 pub use damping::Damping;
 pub use error::PriorityError;
 pub use projection::RowProjection;

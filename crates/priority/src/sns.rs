@@ -961,15 +961,8 @@ mod tests {
     /// states), in fewer factorizations.
     #[test]
     fn kept_saturation_sets_give_the_one_slot_result_in_fewer_factorizations() {
-        let mut state = 17_u64;
-        let mut next = move || {
-            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = state;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^= z >> 31;
-            (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = crate::bench_stacks::SplitMix(17);
+        let mut next = move || rng.next_f64();
         let n = 7;
         let (mut kept, mut one) = (0, 0);
         for case in 0..300 {
