@@ -616,13 +616,7 @@ mod tests {
     /// bit as `parry3d_f64::query::contact` on the link's whole shape.
     #[test]
     fn link_contact_is_parrys_contact_bit_for_bit() {
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut uniform = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = fixtures::uniform(0x9e37_79b9_7f4a_7c15_u64);
         let at = |x: f64, y: f64, z: f64, roll: f64| {
             Pose::from_parts(
                 Vector::new(x, y, z),

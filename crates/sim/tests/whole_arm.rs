@@ -182,13 +182,7 @@ fn the_nearest_obstacle_to_a_link_is_the_one_every_query_in_index_order_finds() 
     let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
     let arm = ArmGeometry::new(&robot, &chain).unwrap();
     let mut data = KinematicsData::new(&chain);
-    let mut state = 0x2545_f491_4f6c_dd1d_u64;
-    let mut uniform = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut uniform = fixtures::uniform(0x2545_f491_4f6c_dd1d_u64);
     let (mut queries, mut ties, mut not_first) = (0, 0, 0);
     for _ in 0..200 {
         let mut at = || {
