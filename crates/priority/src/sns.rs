@@ -600,8 +600,8 @@ impl SnsSolver {
     }
 
     /// A solver that holds the factorization of (at least) the first `len` tasks with the
-    /// saturations of `fixed` and the drops of `dropped`.
-    /// (Noted as used, for [`SnsSolver::factorize`]'s choice of a saturation slot.)
+    /// saturations of `fixed` and the drops of `dropped`, noted as used for
+    /// [`SnsSolver::factorize`]'s choice of a saturation slot.
     fn holding(&mut self, len: usize, exactly: bool) -> Option<Which> {
         let which = (0..self.held.len())
             .find(|&w| self.held[w].holds(len, &self.fixed, &self.dropped, exactly))?;
@@ -955,6 +955,7 @@ mod tests {
             Err(PriorityError::BadBox { index: 1, .. })
         ));
     }
+
     /// Whole-arm-shaped stacks (a 3-row task, a 1-row task, then more 1-row tasks than the
     /// variables leave room for) in tight boxes around `from`: the kept saturation sets give
     /// the result of a solver that keeps one, bit for bit (x, scales, saturations, F and task
