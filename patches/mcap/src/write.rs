@@ -67,7 +67,23 @@ fn op_and_len<W: Write>(w: &mut W, op: u8, len: u64) -> io::Result<()> {
     Ok(())
 }
 
-fn write_record<W: Write>(mut w: &mut W, r: &Record) -> io::Result<()> {
+/// Length of a message record's opcode, record length and [`MessageHeader`].
+const MESSAGE_PREFIX_LEN: usize = 1 + 8 + 2 + 4 + 8 + 8;
+
+/// A message record's opcode, record length `len` and header, laid out as [`op_and_len`] and
+/// `MessageHeader`'s `BinWrite` write them (little-endian, in field order).
+fn message_prefix(header: &MessageHeader, len: u64) -> [u8; MESSAGE_PREFIX_LEN] {
+    let mut prefix = [0; MESSAGE_PREFIX_LEN];
+    prefix[0] = op::MESSAGE;
+    prefix[1..9].copy_from_slice(&len.to_le_bytes());
+    prefix[9..11].copy_from_slice(&header.channel_id.to_le_bytes());
+    prefix[11..15].copy_from_slice(&header.sequence.to_le_bytes());
+    prefix[15..23].copy_from_slice(&header.log_time.to_le_bytes());
+    prefix[23..31].copy_from_slice(&header.publish_time.to_le_bytes());
+    prefix
+}
+
+fn write_record<W: Write>(w: &mut W, r: &Record) -> io::Result<()> {
     // Annoying: our stream isn't Seek if we're writing to a compressed chunk stream,
     // so we need an intermediate buffer.
     macro_rules! record {
@@ -100,11 +116,11 @@ fn write_record<W: Write>(mut w: &mut W, r: &Record) -> io::Result<()> {
         }
         Record::Channel(c) => record!(op::CHANNEL, c),
         Record::Message { header, data } => {
+            // The opcode, length and header in one write rather than six (one per field): a
+            // writer into a compressor pays a fixed cost per call. The same bytes as
+            // `op_and_len` and the header's `BinWrite`.
             let header_len = header.serialized_len();
-            op_and_len(w, op::MESSAGE, header_len + data.len() as u64)?;
-            NoSeek::new(&mut w)
-                .write_le(header)
-                .map_err(io::Error::other)?;
+            w.write_all(&message_prefix(header, header_len + data.len() as u64))?;
             w.write_all(data)?;
         }
         Record::Chunk { .. } => {
@@ -1544,10 +1560,8 @@ fn write_summary_and_footer_magic<W: Write + Seek>(
 
 enum Compressor<W: Write> {
     Null(W),
-    // zstd's Encoder wrapper doesn't let us get the inner writer without calling finish(), so use
-    // zio::Writer directly instead.
     #[cfg(feature = "zstd")]
-    Zstd(zio::Writer<W, zraw::Encoder<'static>>),
+    Zstd(BufferedZstd<W>),
     #[cfg(feature = "lz4")]
     Lz4(lz4::Encoder<W>),
 }
@@ -1557,11 +1571,7 @@ impl<W: Write> Compressor<W> {
         match self {
             Compressor::Null(w) => (w, Ok(()), Default::default()),
             #[cfg(feature = "zstd")]
-            Compressor::Zstd(mut w) => {
-                let result = w.finish();
-                let (writer, enc) = w.into_inner();
-                (writer, result, Some(enc))
-            }
+            Compressor::Zstd(w) => w.finish(),
             #[cfg(feature = "lz4")]
             Compressor::Lz4(w) => {
                 let (w, result) = w.finish();
@@ -1574,10 +1584,72 @@ impl<W: Write> Compressor<W> {
         match self {
             Compressor::Null(w) => w,
             #[cfg(feature = "zstd")]
-            Compressor::Zstd(w) => w.into_inner().0,
+            Compressor::Zstd(w) => w.writer.into_inner().0,
             #[cfg(feature = "lz4")]
             Compressor::Lz4(w) => w.finish().0,
         }
+    }
+}
+
+/// Input below this size is gathered before it is handed to zstd.
+#[cfg(feature = "zstd")]
+const ZSTD_INPUT_BUFFER: usize = 32 * 1024;
+
+/// zstd's streaming compressor behind an input buffer. A chunk's records arrive in many small
+/// writes (a message record in two, its prefix and its data) and every call into zstd has a
+/// fixed cost, so small writes are gathered and handed over [`ZSTD_INPUT_BUFFER`] bytes at a
+/// time. zstd copies its input into whole blocks before compressing them, however the input is
+/// split, so the compressed bytes are the same.
+#[cfg(feature = "zstd")]
+struct BufferedZstd<W: Write> {
+    /// Bytes written but not yet handed to `writer`.
+    pending: Vec<u8>,
+    // zstd's Encoder wrapper doesn't let us get the inner writer without calling finish(), so use
+    // zio::Writer directly instead.
+    writer: zio::Writer<W, zraw::Encoder<'static>>,
+}
+
+#[cfg(feature = "zstd")]
+impl<W: Write> BufferedZstd<W> {
+    fn new(writer: zio::Writer<W, zraw::Encoder<'static>>) -> Self {
+        Self {
+            pending: Vec::with_capacity(ZSTD_INPUT_BUFFER),
+            writer,
+        }
+    }
+
+    /// Hands the gathered bytes to zstd. They are dropped on an error, after which the chunk
+    /// is not finished anyway.
+    fn drain(&mut self) -> io::Result<()> {
+        let result = self.writer.write_all(&self.pending);
+        self.pending.clear();
+        result
+    }
+
+    /// Compresses what is gathered and ends the zstd frame.
+    fn finish(mut self) -> (W, std::io::Result<()>, ReusableZstdEncoder) {
+        let result = self.drain().and_then(|()| self.writer.finish());
+        let (writer, enc) = self.writer.into_inner();
+        (writer, result, Some(enc))
+    }
+}
+
+#[cfg(feature = "zstd")]
+impl<W: Write> Write for BufferedZstd<W> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        if self.pending.len() + buf.len() > ZSTD_INPUT_BUFFER {
+            self.drain()?;
+        }
+        if buf.len() >= ZSTD_INPUT_BUFFER {
+            return self.writer.write(buf);
+        }
+        self.pending.extend_from_slice(buf);
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.drain()?;
+        self.writer.flush()
     }
 }
 
@@ -1675,7 +1747,7 @@ impl<W: Write + Seek> ChunkWriter<W> {
                     Ok(enc) => enc,
                     Err(err) => return Err((sink.finalize().0.inner, err)),
                 };
-                Compressor::Zstd(zio::Writer::new(sink, enc))
+                Compressor::Zstd(BufferedZstd::new(zio::Writer::new(sink, enc)))
             }
             #[cfg(feature = "lz4")]
             Some(Compression::Lz4) => {
@@ -2993,6 +3065,123 @@ mod tests {
             e.to_string(),
             "Private records must have an opcode >= 0x80, got 0x01"
         );
+    }
+
+    #[test]
+    fn message_prefix_matches_op_and_len_and_the_header_binwrite() {
+        let headers = [
+            MessageHeader {
+                channel_id: 0,
+                sequence: 0,
+                log_time: 0,
+                publish_time: 0,
+            },
+            MessageHeader {
+                channel_id: 0x0102,
+                sequence: 0x0304_0506,
+                log_time: 0x0708_090a_0b0c_0d0e,
+                publish_time: 0x1112_1314_1516_1718,
+            },
+            MessageHeader {
+                channel_id: u16::MAX,
+                sequence: u32::MAX,
+                log_time: u64::MAX,
+                publish_time: u64::MAX - 1,
+            },
+        ];
+        for (header, len) in headers.iter().zip([22, 0x0123_4567_89ab_cdef, u64::MAX]) {
+            let mut expected = Vec::new();
+            op_and_len(&mut expected, op::MESSAGE, len).unwrap();
+            NoSeek::new(&mut expected).write_le(header).unwrap();
+            assert_eq!(message_prefix(header, len).as_slice(), expected, "{header:?}");
+        }
+    }
+
+    /// Pseudo-random bytes from a xorshift, with runs, so that zstd finds matches.
+    #[cfg(feature = "zstd")]
+    fn compressible_bytes(state: &mut u64, len: usize) -> Vec<u8> {
+        let mut out = Vec::with_capacity(len);
+        while out.len() < len {
+            *state ^= *state << 13;
+            *state ^= *state >> 7;
+            *state ^= *state << 17;
+            let run = (*state % 8) as usize;
+            out.extend(std::iter::repeat_n((*state >> 32) as u8 % 16, run + 1));
+        }
+        out.truncate(len);
+        out
+    }
+
+    /// The chunks' compressed data is what zstd makes of their records written in one piece,
+    /// and in 7-byte pieces: gathering the writes changes no byte. Messages from 1 byte to
+    /// past the buffer's size (written through) in chunks of several buffers.
+    #[cfg(feature = "zstd")]
+    #[test]
+    fn buffered_zstd_chunks_are_zstd_of_the_records_however_split() {
+        let mut file = vec![];
+        let mut writer = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .compression_level(1)
+            .compression_threads(0)
+            .chunk_size(Some(200 * 1024))
+            .create(Cursor::new(&mut file))
+            .expect("failed to construct writer");
+        let channel = Arc::new(crate::Channel {
+            id: 1,
+            topic: "t".into(),
+            message_encoding: "raw".into(),
+            metadata: BTreeMap::new(),
+            schema: None,
+        });
+        let mut state = 0x9e37_79b9_7f4a_7c15;
+        let sizes = [1, 7, 31, 200, 4000, ZSTD_INPUT_BUFFER - 40, ZSTD_INPUT_BUFFER, 70_000];
+        let mut written = Vec::new();
+        for i in 0..120u32 {
+            let data = compressible_bytes(&mut state, sizes[(i as usize * 5) % sizes.len()]);
+            writer
+                .write(&crate::Message {
+                    channel: channel.clone(),
+                    sequence: i,
+                    log_time: u64::from(i),
+                    publish_time: u64::from(i),
+                    data: Cow::Owned(data.clone()),
+                })
+                .expect("failed to write message");
+            written.push(data);
+        }
+        writer.finish().expect("failed to finish");
+        drop(writer);
+
+        let recompress = |records: &[u8], piece: usize| {
+            let enc = zraw::Encoder::with_dictionary(1, &[]).unwrap();
+            let mut w = zio::Writer::new(Vec::new(), enc);
+            for p in records.chunks(piece) {
+                w.write_all(p).unwrap();
+            }
+            w.finish().unwrap();
+            w.into_inner().0
+        };
+        let mut chunks = 0;
+        for record in LinearReader::new(&file).expect("failed to construct reader") {
+            if let Record::Chunk { header, data } = record.expect("failed to read a record") {
+                assert_eq!(header.compression, "zstd");
+                let records = zstd::decode_all(&data[..]).unwrap();
+                assert_eq!(records.len() as u64, header.uncompressed_size);
+                assert_eq!(recompress(&records, records.len()), &data[..]);
+                assert_eq!(recompress(&records, 7), &data[..]);
+                chunks += 1;
+            }
+        }
+        assert!(chunks >= 3, "expected several chunks, got {chunks}");
+
+        let messages: Vec<_> = crate::MessageStream::new(&file)
+            .expect("failed to construct message stream")
+            .collect::<McapResult<Vec<_>>>()
+            .expect("failed to read back messages");
+        assert_eq!(messages.len(), written.len());
+        for (m, data) in messages.iter().zip(&written) {
+            assert_eq!(&m.data[..], &data[..], "message {}", m.sequence);
+        }
     }
 
     #[cfg(feature = "zstd")]
