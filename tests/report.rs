@@ -596,6 +596,11 @@ fn report_writes_every_figure_log_and_a_table_that_matches_the_logs() {
         2,
         "one finding per cluttered scene"
     );
+    // By default the runs switch at a reordering as the report does.
+    assert!(
+        md.contains("switches the stack at once, as in the report"),
+        "results.md does not state the report's switch"
+    );
     assert!(md.contains("Closed loop"));
     assert!(md.contains("Same state, undamped"));
 }
@@ -626,6 +631,14 @@ fn report_rejects_zero_jobs_and_a_bad_duration_with_exit_code_2() {
         ("--jobs=0", "--jobs must be at least 1"),
         ("--duration=-1", "--duration must be a positive number"),
         ("--duration=nan", "--duration must be a positive number"),
+        (
+            "--transition=soon",
+            "expected `instant`, `scene` or a time >= 0",
+        ),
+        (
+            "--transition=-0.1",
+            "expected `instant`, `scene` or a time >= 0",
+        ),
     ] {
         let output = Command::new(env!("CARGO_BIN_EXE_tpm"))
             .args(["report", arg])

@@ -21,6 +21,16 @@ struct Trace {
 }
 
 fn run(scene: &str, policy: Policy, physics: PhysicsMode) -> (Summary, Trace) {
+    run_with(scene, policy, physics, None)
+}
+
+/// [`run`] with a reordering blend of `transition` seconds (0: instant; `None`: the scene's).
+fn run_with(
+    scene: &str,
+    policy: Policy,
+    physics: PhysicsMode,
+    transition: Option<f64>,
+) -> (Summary, Trace) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("scenes")
         .join(scene);
@@ -29,6 +39,7 @@ fn run(scene: &str, policy: Policy, physics: PhysicsMode) -> (Summary, Trace) {
         policy: Some(policy),
         physics: Some(physics),
         record: false,
+        transition,
         ..RunOptions::default()
     };
     let mut prepared = Prepared::new(scene, &options).expect("seed scene is valid");
@@ -155,6 +166,35 @@ fn cluttered_scenes_keep_every_point_above_the_critical_distance() {
             assert!(min > 0.1, "{scene} {policy:?}: minimum distance {min} m");
             assert_eq!(s.contacts, 0, "{scene} {policy:?}: contact");
         }
+    }
+}
+
+/// §4.4 as `tpm report` checks it, with the report's instant switch at a reordering: the
+/// smallest distance over all points is below d for less than 10 % of the run (the report's
+/// "rarely") and stays above D. (With the 0.1 s blend a collision task that enters the stack
+/// takes effect only gradually, and the forearm stays inside d for longer: README, §4.)
+#[test]
+fn cluttered_scenes_rarely_go_below_d_under_the_reports_instant_switch() {
+    for scene in ["cluttered-2.toml", "cluttered-3.toml"] {
+        let (s, trace) = run_with(scene, Policy::OnDanger, PhysicsMode::Rapier, Some(0.0));
+        let below = trace.min_distance.iter().filter(|&&d| d < 0.2).count();
+        let fraction = below as f64 / trace.min_distance.len() as f64;
+        let min = trace
+            .min_distance
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min);
+        eprintln!(
+            "{scene}: below d {:.2} % of the time, minimum {min:.4} m",
+            100.0 * fraction
+        );
+        assert!(
+            fraction < 0.1,
+            "{scene}: below d {:.1} % of the time",
+            100.0 * fraction
+        );
+        assert!(min > 0.1, "{scene}: minimum distance {min} m");
+        assert_eq!(s.contacts, 0, "{scene}: contact");
     }
 }
 

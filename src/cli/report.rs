@@ -28,6 +28,23 @@ pub struct Args {
     /// Runs at once.
     #[arg(long, value_name = "N", default_value_t = 2)]
     jobs: usize,
+    /// How a reordering of the stack is carried out: `instant` (the report's switch), a blend
+    /// time in seconds, or `scene` (each scene's `transition`).
+    #[arg(long, value_name = "instant|S|scene", default_value = "instant", value_parser = transition)]
+    transition: Transition,
+}
+
+/// `--transition`: a time (0 for `instant`) or each scene's.
+#[derive(Clone, Copy, Debug)]
+struct Transition(Option<f64>);
+
+fn transition(s: &str) -> Result<Transition, String> {
+    if s == "scene" {
+        return Ok(Transition(None));
+    }
+    super::run::transition(s)
+        .map(|t| Transition(Some(t)))
+        .map_err(|e| e.replace("expected `instant`", "expected `instant`, `scene`"))
 }
 
 /// Progress and warnings on stderr; a closed or full stderr is ignored, never a panic.
@@ -69,6 +86,7 @@ pub fn main(args: Args) -> Result<(), CliError> {
         duration: args.duration,
         physics: args.physics,
         jobs: args.jobs,
+        transition: args.transition.0,
     };
     let stop = Stop::install();
     let started = Instant::now();

@@ -39,7 +39,7 @@ pub struct Args {
     transition: Option<f64>,
 }
 
-fn transition(s: &str) -> Result<f64, String> {
+pub(super) fn transition(s: &str) -> Result<f64, String> {
     match s {
         "instant" => Ok(0.0),
         _ => match s.parse::<f64>() {

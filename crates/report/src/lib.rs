@@ -42,6 +42,10 @@ pub struct ReportOptions {
     pub physics: Option<PhysicsMode>,
     /// Runs at once (>= 1).
     pub jobs: usize,
+    /// How every run carries out a reordering of its stack ([`RunOptions::transition`]):
+    /// `Some(0.0)` switches at once, as the report does (`tpm report`'s default), `Some(t)`
+    /// blends over t seconds, `None` takes each scene's `transition`.
+    pub transition: Option<f64>,
 }
 
 /// One run of the report: a scene file, a policy (`None`: the file's) and a solver.
@@ -110,6 +114,8 @@ pub struct RunResult {
     pub obstacles: usize,
     /// Controller period, s.
     pub tick: f64,
+    /// The blend time of a reordering, s (0: an instant switch, the report's).
+    pub transition: f64,
     /// TPM runs: the same-state comparison with Siciliano–Slotine.
     pub shadow: Option<ShadowStats>,
 }
@@ -254,7 +260,7 @@ pub fn run_all(
             output: Some(options.out.join(format!("{label}.mcap"))),
             duration: options.duration,
             record: true,
-            transition: None,
+            transition: options.transition,
         };
         let p = Prepared::new(scene, &run_options).map_err(|source| ReportError::Scene {
             scene: spec.scene.clone(),
@@ -391,6 +397,7 @@ fn run_one(
         dangerous: c.dangerous,
         obstacles: prepared.scene.obstacles.len(),
         tick,
+        transition: c.transition,
         summary,
         trace,
         log: prepared.output.clone(),

@@ -444,6 +444,21 @@ fn within(x: Option<f64>, tolerance: f64) -> &'static str {
     }
 }
 
+/// How the runs carried out a reordering of the stack.
+fn switch_text(runs: &[RunResult]) -> String {
+    let first = runs.first().map_or(0.0, |r| r.transition);
+    if runs.iter().any(|r| r.transition != first) {
+        "A reordering is blended over each scene's `transition` time.".into()
+    } else if first == 0.0 {
+        "A reordering switches the stack at once, as in the report (`--transition instant`).".into()
+    } else {
+        format!(
+            "A reordering blends the old order's solution into the new one's over {first} s \
+             (the report switches at once)."
+        )
+    }
+}
+
 /// The whole of `results.md`.
 pub fn results_markdown(
     runs: &[RunResult],
@@ -462,9 +477,10 @@ pub fn results_markdown(
              nearest obstacle surface. Errors: ||r_d - r_ee|| for the end-effector, |phi| for \
              the elevation. Rates are the controller's command q̇_cmd. \"time below d\" counts \
              ticks at which the smallest distance over all points is below d. \"step median\" \
-             is the controller's whole step (tasks, ordering, solve, limits) per tick.\n",
+             is the controller's whole step (tasks, ordering, solve, limits) per tick. {}\n",
             r.summary.physics,
-            runs.len()
+            runs.len(),
+            switch_text(runs)
         );
     }
     let _ = writeln!(s, "## Runs\n");
