@@ -22,6 +22,19 @@ pub fn forward_kinematics(chain: &Chain, data: &mut KinematicsData, q: &[f64]) {
         chain.dof(),
         "q has the wrong length for this chain"
     );
+    if chain.all_revolute_z {
+        if let Ok(q) = <&[f64; 7]>::try_from(q) {
+            return revolute_z_chain(chain, data, q);
+        }
+        if let Ok(q) = <&[f64; 6]>::try_from(q) {
+            return revolute_z_chain(chain, data, q);
+        }
+    }
+    any_chain(chain, data, q);
+}
+
+/// [`forward_kinematics`] for any chain: the reference the fixed-size path is tested against.
+fn any_chain(chain: &Chain, data: &mut KinematicsData, q: &[f64]) {
     let frames = &chain.frames;
     let mut rot = UnitQuaternion::identity();
     let mut pos = Vector3::zeros();
@@ -72,6 +85,80 @@ pub fn forward_kinematics(chain: &Chain, data: &mut KinematicsData, q: &[f64]) {
     }
 }
 
+/// [`forward_kinematics`] for a chain of `N` joints that all turn about their frame's z axis
+/// (the LWR4, the UR5, the Panda): the same operations in the same order as [`any_chain`], so
+/// bit for bit the same poses, with three differences in how they are run. The seven
+/// `sin_cos` come first (a call clobbers every vector register, so out of the chain's loop the
+/// rotation and position stay in registers); the loops are over arrays of `N` (unrolled, no
+/// bounds checks); and a joint origin at exactly (+0, +0, +0) is not rotated: `rot * 0` is
+/// (+0, +0, +0) for a finite `rot` (every product in it is a signed zero and the last term
+/// adds +0) and NaN for a NaN one, which is what `rot.w - rot.w` gives (`rot`'s components are
+/// all finite or all NaN: a NaN half angle makes all four of `m` NaN), so
+/// `pos + rot * 0 == pos + (rot.w - rot.w)` bit for bit, -0 + +0 = +0 included.
+fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q: &[f64; N]) {
+    let half: [(f64, f64); N] = std::array::from_fn(|j| (0.5 * q[j]).sin_cos());
+    let joints: &[_; N] = chain.joints.as_slice().try_into().expect("N joints");
+    let at_zero: &[bool; N] = chain
+        .origin_at_zero
+        .as_slice()
+        .try_into()
+        .expect("N joints");
+    let axes: &mut [Vector3<f64>; N] = data.axes_world.as_mut_slice().try_into().expect("N axes");
+    let origins: &mut [Vector3<f64>; N] = data
+        .origins_world
+        .as_mut_slice()
+        .try_into()
+        .expect("N origins");
+    let frames = chain.frames.as_slice();
+    let world = &mut data.frames_world[..frames.len()];
+    let is_body = &chain.frame_is_body[..frames.len()];
+    let mut rot = UnitQuaternion::identity();
+    let mut pos = Vector3::zeros();
+    let mut f = 0;
+    while f < frames.len() && frames[f].moved_by == 0 {
+        world[f] = place_frame(is_body[f], &frames[f].offset_local, &rot, &pos);
+        f += 1;
+    }
+    for j in 0..N {
+        let origin = &joints[j].origin_local;
+        let origin_rot = origin.rotation.quaternion();
+        let joint_pos = if at_zero[j] {
+            pos + Vector3::repeat(rot.w - rot.w)
+        } else {
+            pos + rot * origin.translation.vector
+        };
+        origins[j] = joint_pos;
+        let (s, c) = half[j];
+        let (w, x, y, z) = (origin_rot.w, origin_rot.i, origin_rot.j, origin_rot.k);
+        // origin · (c, 0, 0, s)
+        let m = Quaternion::new(w * c - z * s, x * c + y * s, y * c - x * s, z * c + w * s);
+        rot = UnitQuaternion::new_unchecked(rot.quaternion() * m);
+        pos = joint_pos;
+        let r = rot.quaternion();
+        let (w, x, y, z) = (r.w, r.i, r.j, r.k);
+        axes[j] = Vector3::new(
+            2.0 * (x * z + w * y),
+            2.0 * (y * z - w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        );
+        while f < frames.len() && frames[f].moved_by == j + 1 {
+            world[f] = place_frame(is_body[f], &frames[f].offset_local, &rot, &pos);
+            f += 1;
+        }
+    }
+}
+
+#[inline]
+fn place_frame(
+    is_body: bool,
+    offset: &Isometry3<f64>,
+    rot: &UnitQuaternion<f64>,
+    pos: &Vector3<f64>,
+) -> Isometry3<f64> {
+    let body = Isometry3::from_parts(Translation3::from(*pos), *rot);
+    if is_body { body } else { body * offset }
+}
+
 #[inline]
 fn place(chain: &Chain, f: usize, rot: &UnitQuaternion<f64>, pos: &Vector3<f64>) -> Isometry3<f64> {
     let body = Isometry3::from_parts(Translation3::from(*pos), *rot);
@@ -89,7 +176,15 @@ pub fn point_world(
     frame: FrameId,
     p_local: &Vector3<f64>,
 ) -> Point3<f64> {
-    data.frames_world[frame.0] * Point3::from(*p_local)
+    let pose = &data.frames_world[frame.0];
+    if p_local.iter().all(|v| v.to_bits() == 0) {
+        // The frame's origin: oMf · p = R p + t, and R (+0, +0, +0) is (+0, +0, +0) for a
+        // finite R and NaN for a NaN one (see `revolute_z_chain`), as is `w - w`.
+        let w = pose.rotation.w;
+        Point3::from(Vector3::repeat(w - w) + pose.translation.vector)
+    } else {
+        pose * Point3::from(*p_local)
+    }
 }
 
 /// 3 x n position Jacobian of the point `p_local` fixed in `frame`, world-aligned:
@@ -123,18 +218,18 @@ pub fn point_jacobian_world(
         "Jacobian has the wrong number of columns"
     );
     let moved_by = chain.frames[frame.0].moved_by;
-    for (j, motion) in chain.motions.iter().enumerate() {
-        let column = if j >= moved_by {
-            Vector3::zeros()
-        } else {
-            linear_column(
-                motion,
-                &data.axes_world[j],
-                &data.origins_world[j],
-                &p_world.coords,
-            )
-        };
-        out.set_column(j, &column);
+    let (moving, still) = out.as_mut_slice().split_at_mut(3 * moved_by);
+    let joints = chain
+        .motions
+        .iter()
+        .zip(&data.axes_world)
+        .zip(&data.origins_world);
+    for (column, ((motion, axis), origin)) in moving.chunks_exact_mut(3).zip(joints) {
+        let c = linear_column(motion, axis, origin, &p_world.coords);
+        column.copy_from_slice(c.as_slice());
+    }
+    for column in still.chunks_exact_mut(3) {
+        column.copy_from_slice(&[0.0; 3]);
     }
 }
 
@@ -279,5 +374,94 @@ pub fn link_axis_elevation(
         phi: p.xy().norm().atan2(p.z),
         cos_phi: p.z / norm,
         axis_world: p,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::DhParam;
+    use std::path::Path;
+
+    fn urdf_chain(path: &str, base: &str, tip: &str) -> Chain {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        Chain::from_urdf_file(&root.join(path), base, tip).unwrap()
+    }
+
+    /// Random configurations over several turns, and the values where signed zeros and NaN
+    /// could tell two orders of the same operations apart.
+    fn configurations(n: usize, seed: u64) -> Vec<Vec<f64>> {
+        let mut u = fixtures::uniform(seed);
+        let mut qs: Vec<Vec<f64>> = (0..500)
+            .map(|_| (0..n).map(|_| 20.0 * u() - 10.0).collect())
+            .collect();
+        let special = [
+            0.0,
+            -0.0,
+            std::f64::consts::PI,
+            -std::f64::consts::PI,
+            1e-300,
+        ];
+        for (k, &v) in special.iter().enumerate() {
+            qs.push(vec![v; n]);
+            qs.push(
+                (0..n)
+                    .map(|j| if j % 2 == k % 2 { v } else { u() })
+                    .collect(),
+            );
+        }
+        for bad in [f64::NAN, f64::INFINITY] {
+            for j in 0..n {
+                let mut q: Vec<f64> = (0..n).map(|_| u()).collect();
+                q[j] = bad;
+                qs.push(q);
+            }
+        }
+        qs
+    }
+
+    fn bits(data: &KinematicsData) -> Vec<u64> {
+        let mut out = Vec::new();
+        for pose in &data.frames_world {
+            out.extend(pose.translation.vector.iter().map(|v| v.to_bits()));
+            out.extend(pose.rotation.coords.iter().map(|v| v.to_bits()));
+        }
+        for v in data.axes_world.iter().chain(&data.origins_world) {
+            out.extend(v.iter().map(|v| v.to_bits()));
+        }
+        out
+    }
+
+    #[test]
+    fn fixed_size_forward_kinematics_is_bit_for_bit_the_general_one() {
+        let mut dh6 = DhParam::lwr4()[..6].to_vec();
+        dh6[2].theta_offset = 0.3;
+        let chains = [
+            urdf_chain("robots/lwr4.urdf", "link_0", "flange"),
+            urdf_chain("robots/lwr4.urdf", "link_0", "link_7"),
+            urdf_chain(
+                "robots/panda_description/urdf/panda.urdf",
+                "panda_link0",
+                "panda_hand_tcp",
+            ),
+            Chain::from_dh(&DhParam::lwr4()),
+            Chain::from_dh(&dh6),
+        ];
+        for (c, chain) in chains.iter().enumerate() {
+            assert!(chain.all_revolute_z, "chain {c} takes the fixed-size path");
+            let (mut fast, mut general) = (KinematicsData::new(chain), KinematicsData::new(chain));
+            for q in configurations(chain.dof(), 17 + c as u64) {
+                forward_kinematics(chain, &mut fast, &q);
+                any_chain(chain, &mut general, &q);
+                assert_eq!(bits(&fast), bits(&general), "chain {c} at q = {q:?}");
+                for f in 0..chain.frames.len() {
+                    let pose = &general.frames_world[f];
+                    let origin = pose * Point3::origin();
+                    let p = point_world(chain, &fast, FrameId(f), &Vector3::zeros());
+                    let (a, b) = (p.coords.map(f64::to_bits), origin.coords.map(f64::to_bits));
+                    assert_eq!(a, b, "origin of frame {f} of chain {c} at q = {q:?}");
+                }
+            }
+        }
     }
 }

@@ -64,6 +64,11 @@ pub struct Chain {
     pub(crate) frames: Vec<FrameInfo>,
     /// Whether `frames[f].offset_local` is the identity (then the frame is its body).
     pub(crate) frame_is_body: Vec<bool>,
+    /// Whether joint j's origin translation is exactly (+0, +0, +0) (then rotating it gives
+    /// +0 for any finite rotation, see [`crate::algorithms`]).
+    pub(crate) origin_at_zero: Vec<bool>,
+    /// Whether every joint is [`Motion::RevoluteZ`] (the fixed-size forward kinematics).
+    pub(crate) all_revolute_z: bool,
 }
 
 impl Chain {
@@ -276,6 +281,8 @@ impl Builder {
                 motions: Vec::new(),
                 frames: Vec::new(),
                 frame_is_body: Vec::new(),
+                origin_at_zero: Vec::new(),
+                all_revolute_z: true,
             },
             offset: Isometry3::identity(),
         };
@@ -307,13 +314,25 @@ impl Builder {
             _ if axis == Vector3::z() => Motion::RevoluteZ,
             _ => Motion::Revolute(axis),
         });
+        let at_zero = joint
+            .origin_local
+            .translation
+            .vector
+            .iter()
+            .all(|v| v.to_bits() == 0);
+        self.chain.origin_at_zero.push(at_zero);
         let child = joint.child_link.clone();
         self.chain.joints.push(joint);
         self.offset = Isometry3::identity();
         self.push_frame(&child);
     }
 
-    fn finish(self) -> Chain {
+    fn finish(mut self) -> Chain {
+        self.chain.all_revolute_z = self
+            .chain
+            .motions
+            .iter()
+            .all(|m| matches!(m, Motion::RevoluteZ));
         self.chain
     }
 }

@@ -7,7 +7,7 @@ use crate::task::{
     Evaluation, Rank, Signal, Task, TaskContext, TaskTarget, Watched, rows_from_columns,
 };
 use crate::trajectory::Target;
-use kinematics::{Chain, FrameId, point_jacobian, point_world};
+use kinematics::{Chain, FrameId, point_jacobian_world, point_world};
 use nalgebra::{Matrix3xX, Point3, Vector3};
 
 /// The point-tracking part shared by the position and pose tasks: r_d(t), r_dot_d(t), the
@@ -77,13 +77,7 @@ impl PointTracking {
     /// A = J_1 (3 rows into `a`), b = r_dot_d + r_dot_o + K_p1 (r_d - r) (eqs. 4-6).
     pub fn evaluate(&mut self, ctx: &TaskContext<'_>, a: &mut [f64], b: &mut [f64]) -> PointState {
         let p = self.position(ctx);
-        point_jacobian(
-            ctx.chain,
-            ctx.data,
-            self.frame,
-            &self.offset,
-            &mut self.jacobian,
-        );
+        point_jacobian_world(ctx.chain, ctx.data, self.frame, &p, &mut self.jacobian);
         rows_from_columns(self.jacobian.as_slice(), 3, a);
         let (r_d, rdot_d) = self.target.sample(ctx.t);
         let (near, rdot_o) = nearest_with_repulsion(ctx.obstacles, &p, &self.repulsion, self.eta);
