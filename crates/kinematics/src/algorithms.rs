@@ -123,7 +123,7 @@ fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q:
         let origin = &joints[j].origin_local;
         let origin_rot = origin.rotation.quaternion();
         let joint_pos = if at_zero[j] {
-            pos + Vector3::repeat(rot.w - rot.w)
+            pos + Vector3::repeat(zero_or_nan(rot.w))
         } else {
             pos + rot * origin.translation.vector
         };
@@ -146,6 +146,13 @@ fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q:
             f += 1;
         }
     }
+}
+
+/// `x - x`: +0 for a finite `x`, NaN for a NaN or infinite one.
+#[inline]
+#[allow(clippy::eq_op)]
+fn zero_or_nan(x: f64) -> f64 {
+    x - x
 }
 
 #[inline]
@@ -180,8 +187,7 @@ pub fn point_world(
     if p_local.iter().all(|v| v.to_bits() == 0) {
         // The frame's origin: oMf · p = R p + t, and R (+0, +0, +0) is (+0, +0, +0) for a
         // finite R and NaN for a NaN one (see `revolute_z_chain`), as is `w - w`.
-        let w = pose.rotation.w;
-        Point3::from(Vector3::repeat(w - w) + pose.translation.vector)
+        Point3::from(Vector3::repeat(zero_or_nan(pose.rotation.w)) + pose.translation.vector)
     } else {
         pose * Point3::from(*p_local)
     }
