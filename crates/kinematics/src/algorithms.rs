@@ -129,22 +129,145 @@ fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q:
         };
         origins[j] = joint_pos;
         let (s, c) = half[j];
-        let (w, x, y, z) = (origin_rot.w, origin_rot.i, origin_rot.j, origin_rot.k);
-        // origin · (c, 0, 0, s)
-        let m = Quaternion::new(w * c - z * s, x * c + y * s, y * c - x * s, z * c + w * s);
-        rot = UnitQuaternion::new_unchecked(rot.quaternion() * m);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: SSE2 is part of every x86_64 target.
+        let (turned, axis) = unsafe { lanes::turn_z(rot.quaternion(), origin_rot, s, c) };
+        #[cfg(not(target_arch = "x86_64"))]
+        let (turned, axis) = lanes::turn_z(rot.quaternion(), origin_rot, s, c);
+        rot = UnitQuaternion::new_unchecked(turned);
         pos = joint_pos;
-        let r = rot.quaternion();
-        let (w, x, y, z) = (r.w, r.i, r.j, r.k);
-        axes[j] = Vector3::new(
-            2.0 * (x * z + w * y),
-            2.0 * (y * z - w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        );
+        axes[j] = axis;
         while f < frames.len() && frames[f].moved_by == j + 1 {
             world[f] = place_frame(is_body[f], &frames[f].offset_local, &rot, &pos);
             f += 1;
         }
+    }
+}
+
+/// One z-turning joint of [`revolute_z_chain`]: the world rotation after it,
+/// `rot · (origin · (c, 0, 0, s))`, and its world z axis, `rot`'s third column (the RevoluteZ
+/// arm of [`any_chain`]).
+#[cfg(not(target_arch = "x86_64"))]
+mod lanes {
+    use nalgebra::{Quaternion, Vector3};
+
+    #[inline]
+    pub(super) fn turn_z(
+        rot: &Quaternion<f64>,
+        origin: &Quaternion<f64>,
+        s: f64,
+        c: f64,
+    ) -> (Quaternion<f64>, Vector3<f64>) {
+        let (w, x, y, z) = (origin.w, origin.i, origin.j, origin.k);
+        let m = Quaternion::new(w * c - z * s, x * c + y * s, y * c - x * s, z * c + w * s);
+        let r = rot * m;
+        let (w, x, y, z) = (r.w, r.i, r.j, r.k);
+        let axis = Vector3::new(
+            2.0 * (x * z + w * y),
+            2.0 * (y * z - w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        );
+        (r, axis)
+    }
+}
+
+/// The same joint step on pairs of lanes, (x, y) and (z, w) (nalgebra's order of a
+/// quaternion's coordinates): every component is the same products summed in the same order as
+/// in the scalar code, with `a - b` written `a + (-b)` (IEEE 754 defines the one as the other)
+/// and `-(a b)` as `a (-b)` (a product's sign is its factors' signs, its magnitude rounds alike),
+/// so the results are the same bits (a NaN's sign aside).
+#[cfg(target_arch = "x86_64")]
+mod lanes {
+    use nalgebra::{Quaternion, Vector3};
+    use std::arch::x86_64::{
+        __m128d, _mm_add_pd, _mm_cvtsd_f64, _mm_mul_pd, _mm_set_pd, _mm_set1_pd, _mm_shuffle_pd,
+        _mm_unpackhi_pd, _mm_unpacklo_pd, _mm_xor_pd,
+    };
+
+    #[inline]
+    #[target_feature(enable = "sse2")]
+    fn lo(v: __m128d) -> f64 {
+        _mm_cvtsd_f64(v)
+    }
+
+    #[inline]
+    #[target_feature(enable = "sse2")]
+    fn hi(v: __m128d) -> f64 {
+        _mm_cvtsd_f64(_mm_unpackhi_pd(v, v))
+    }
+
+    /// (b, a) from (a, b).
+    #[inline]
+    #[target_feature(enable = "sse2")]
+    fn swap(v: __m128d) -> __m128d {
+        _mm_shuffle_pd::<1>(v, v)
+    }
+
+    /// (a, -b) from (a, b).
+    #[inline]
+    #[target_feature(enable = "sse2")]
+    fn neg_hi(v: __m128d) -> __m128d {
+        _mm_xor_pd(v, _mm_set_pd(-0.0, 0.0))
+    }
+
+    /// (-a, b) from (a, b).
+    #[inline]
+    #[target_feature(enable = "sse2")]
+    fn neg_lo(v: __m128d) -> __m128d {
+        _mm_xor_pd(v, _mm_set_pd(0.0, -0.0))
+    }
+
+    #[inline]
+    #[target_feature(enable = "sse2")]
+    fn neg(v: __m128d) -> __m128d {
+        _mm_xor_pd(v, _mm_set1_pd(-0.0))
+    }
+
+    #[inline]
+    #[target_feature(enable = "sse2")]
+    pub(super) fn turn_z(
+        rot: &Quaternion<f64>,
+        origin: &Quaternion<f64>,
+        s: f64,
+        c: f64,
+    ) -> (Quaternion<f64>, Vector3<f64>) {
+        let (cc, ss) = (_mm_set1_pd(c), _mm_set1_pd(s));
+        let (o_xy, o_zw) = (
+            _mm_set_pd(origin.j, origin.i),
+            _mm_set_pd(origin.w, origin.k),
+        );
+        // m = origin · (c, 0, 0, s): (x c + y s, y c - x s), (z c + w s, w c - z s)
+        let m_xy = _mm_add_pd(_mm_mul_pd(o_xy, cc), _mm_mul_pd(neg_hi(swap(o_xy)), ss));
+        let m_zw = _mm_add_pd(_mm_mul_pd(o_zw, cc), _mm_mul_pd(neg_hi(swap(o_zw)), ss));
+        // rot · m, nalgebra's product:
+        // x = rw mx + rx mw + ry mz - rz my,  y = rw my - rx mz + ry mw + rz mx,
+        // z = rw mz + rx my - ry mx + rz mw,  w = rw mw - rx mx - ry my - rz mz
+        let (r_xy, r_zw) = (_mm_set_pd(rot.j, rot.i), _mm_set_pd(rot.w, rot.k));
+        let rx = _mm_unpacklo_pd(r_xy, r_xy);
+        let ry = _mm_unpackhi_pd(r_xy, r_xy);
+        let rz = _mm_unpacklo_pd(r_zw, r_zw);
+        let rw = _mm_unpackhi_pd(r_zw, r_zw);
+        let mw_nmz = neg_hi(swap(m_zw));
+        let nmy_mx = neg_lo(swap(m_xy));
+        let my_nmx = neg_hi(swap(m_xy));
+        let n_m_xy = neg(m_xy);
+        let mut xy = _mm_add_pd(_mm_mul_pd(rw, m_xy), _mm_mul_pd(rx, mw_nmz));
+        xy = _mm_add_pd(xy, _mm_mul_pd(ry, m_zw));
+        xy = _mm_add_pd(xy, _mm_mul_pd(rz, nmy_mx));
+        let mut zw = _mm_add_pd(_mm_mul_pd(rw, m_zw), _mm_mul_pd(rx, my_nmx));
+        zw = _mm_add_pd(zw, _mm_mul_pd(ry, n_m_xy));
+        zw = _mm_add_pd(zw, _mm_mul_pd(rz, mw_nmz));
+        // the z column: (2 (x z + w y), 2 (y z - w x)), 1 - 2 (x x + y y)
+        let z = _mm_unpacklo_pd(zw, zw);
+        let w_nw = neg_hi(_mm_unpackhi_pd(zw, zw));
+        let sum = _mm_add_pd(_mm_mul_pd(xy, z), _mm_mul_pd(w_nw, swap(xy)));
+        let a_xy = _mm_mul_pd(_mm_set1_pd(2.0), sum);
+        let sq = _mm_mul_pd(xy, xy);
+        let a_z = 1.0 - 2.0 * (lo(sq) + hi(sq));
+        (
+            Quaternion::new(hi(zw), lo(xy), hi(xy), lo(zw)),
+            Vector3::new(lo(a_xy), hi(a_xy), a_z),
+        )
     }
 }
 
@@ -426,14 +549,19 @@ mod tests {
         qs
     }
 
+    /// A value's bits, every NaN alike (the SSE2 joint step may flip a NaN's sign).
+    fn bits_of(v: &f64) -> u64 {
+        if v.is_nan() { u64::MAX } else { v.to_bits() }
+    }
+
     fn bits(data: &KinematicsData) -> Vec<u64> {
         let mut out = Vec::new();
         for pose in &data.frames_world {
-            out.extend(pose.translation.vector.iter().map(|v| v.to_bits()));
-            out.extend(pose.rotation.coords.iter().map(|v| v.to_bits()));
+            out.extend(pose.translation.vector.iter().map(bits_of));
+            out.extend(pose.rotation.coords.iter().map(bits_of));
         }
         for v in data.axes_world.iter().chain(&data.origins_world) {
-            out.extend(v.iter().map(|v| v.to_bits()));
+            out.extend(v.iter().map(bits_of));
         }
         out
     }
@@ -464,7 +592,10 @@ mod tests {
                     let pose = &general.frames_world[f];
                     let origin = pose * Point3::origin();
                     let p = point_world(chain, &fast, FrameId(f), &Vector3::zeros());
-                    let (a, b) = (p.coords.map(f64::to_bits), origin.coords.map(f64::to_bits));
+                    let (a, b) = (
+                        p.coords.map(|v| bits_of(&v)),
+                        origin.coords.map(|v| bits_of(&v)),
+                    );
                     assert_eq!(a, b, "origin of frame {f} of chain {c} at q = {q:?}");
                 }
             }
