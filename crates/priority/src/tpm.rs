@@ -152,9 +152,19 @@ fn qr<const N: usize>(stack: &Stack, cut: f64, ws: &mut Workspace) {
     let (a, _) = stack.raw();
     let lda = stack.max_rows();
     let q = &mut ws.q[..m * n];
-    for (i, qi) in q.chunks_exact_mut(n).enumerate() {
-        for (c, v) in qi.iter_mut().enumerate() {
-            *v = a[c * lda + i];
+    if N > 0 {
+        // The columns of A sliced once: one bound check per column, not per entry.
+        let cols: [&[f64]; N] = std::array::from_fn(|c| &a[c * lda..c * lda + m]);
+        for (i, qi) in q.chunks_exact_mut(N).enumerate() {
+            for (v, col) in qi.iter_mut().zip(&cols) {
+                *v = col[i];
+            }
+        }
+    } else {
+        for (i, qi) in q.chunks_exact_mut(n).enumerate() {
+            for (c, v) in qi.iter_mut().enumerate() {
+                *v = a[c * lda + i];
+            }
         }
     }
     let cut2 = cut * cut;
