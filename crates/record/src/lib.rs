@@ -5,6 +5,7 @@ pub mod messages;
 pub mod read;
 pub mod recover;
 pub mod scene;
+mod wire;
 
 pub use control::TickFrame;
 use control::{ObstacleShape, SinkError, TickSink};
@@ -407,13 +408,25 @@ impl Out {
         msg: &T,
         log_time: u64,
     ) -> Result<(), RecordError> {
-        let mut buf = std::mem::take(&mut self.buf);
-        buf.clear();
         // `encode_raw`, not `encode`: `encode` first walks the whole message for its length
         // only to compare it with the room left in the buffer, and a `Vec` grows as needed
         // (the nested messages' lengths are still computed, as the wire format needs them).
         // The bytes are the same.
-        prost::Message::encode_raw(msg, &mut buf);
+        self.log_encoded(channel, log_time, |buf| {
+            prost::Message::encode_raw(msg, buf)
+        })
+    }
+
+    /// Writes the message `encode` appends to an empty buffer.
+    fn log_encoded(
+        &mut self,
+        channel: u16,
+        log_time: u64,
+        encode: impl FnOnce(&mut Vec<u8>),
+    ) -> Result<(), RecordError> {
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        encode(&mut buf);
         let written = self.write_message(channel, log_time, &buf);
         self.buf = buf;
         written
@@ -443,7 +456,8 @@ impl Out {
 
     /// Encodes and writes one tick's messages, in the order of the per-tick topics.
     fn write_tick(&mut self, ch: &Channels, ns: u64, m: &Messages) -> Result<(), RecordError> {
-        self.log(ch.tf, &m.tf, ns)?;
+        // `/tf` by hand, the same bytes as prost's (`wire`).
+        self.log_encoded(ch.tf, ns, |buf| wire::encode_frame_transforms(&m.tf, buf))?;
         self.log(ch.joint_states, &m.joint_states, ns)?;
         self.log(ch.command, &m.command, ns)?;
         self.log(ch.tasks, &m.tasks, ns)?;
