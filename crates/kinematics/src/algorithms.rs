@@ -393,22 +393,23 @@ pub fn frame_jacobian(
     );
     let p = data.frames_world[frame.0].translation.vector;
     let moved_by = chain.frames[frame.0].moved_by;
-    for (j, motion) in chain.motions.iter().enumerate() {
-        let (linear, angular) = if j >= moved_by {
-            (Vector3::zeros(), Vector3::zeros())
-        } else {
-            let axis = &data.axes_world[j];
-            let angular = match motion {
-                Motion::Prismatic(_) => Vector3::zeros(),
-                _ => *axis,
-            };
-            (
-                linear_column(motion, axis, &data.origins_world[j], &p),
-                angular,
-            )
+    let (moving, still) = out.as_mut_slice().split_at_mut(6 * moved_by);
+    let joints = chain
+        .motions
+        .iter()
+        .zip(&data.axes_world)
+        .zip(&data.origins_world);
+    for (column, ((motion, axis), origin)) in moving.chunks_exact_mut(6).zip(joints) {
+        let angular = match motion {
+            Motion::Prismatic(_) => Vector3::zeros(),
+            _ => *axis,
         };
-        out.fixed_view_mut::<3, 1>(0, j).copy_from(&linear);
-        out.fixed_view_mut::<3, 1>(3, j).copy_from(&angular);
+        let linear = linear_column(motion, axis, origin, &p);
+        column[..3].copy_from_slice(linear.as_slice());
+        column[3..].copy_from_slice(angular.as_slice());
+    }
+    for column in still.chunks_exact_mut(6) {
+        column.copy_from_slice(&[0.0; 6]);
     }
 }
 
@@ -484,9 +485,13 @@ pub fn link_axis_elevation(
     let grad = (Vector3::z() * norm2 - p * p.z) / (norm2 * norm);
     let moved_from = chain.frames[from.0].moved_by;
     let moved_to = chain.frames[to.0].moved_by;
-    for (j, motion) in chain.motions.iter().enumerate() {
-        let axis = &data.axes_world[j];
-        let o = &data.origins_world[j];
+    let joints = chain
+        .motions
+        .iter()
+        .zip(&data.axes_world)
+        .zip(&data.origins_world);
+    let out = jac_cos_out.as_mut_slice();
+    for (j, (out_j, ((motion, axis), o))) in out.iter_mut().zip(joints).enumerate() {
         let d_to = if j < moved_to {
             linear_column(motion, axis, o, &p_to)
         } else {
@@ -497,7 +502,7 @@ pub fn link_axis_elevation(
         } else {
             Vector3::zeros()
         };
-        jac_cos_out[j] = grad.dot(&(d_to - d_from));
+        *out_j = grad.dot(&(d_to - d_from));
     }
     Elevation {
         phi: p.xy().norm().atan2(p.z),
