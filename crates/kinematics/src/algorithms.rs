@@ -348,11 +348,7 @@ pub fn point_jacobian_world(
     );
     let moved_by = chain.frames[frame.0].moved_by;
     let (moving, still) = out.as_mut_slice().split_at_mut(3 * moved_by);
-    let joints = chain
-        .motions
-        .iter()
-        .zip(&data.axes_world)
-        .zip(&data.origins_world);
+    let joints = joints_world(chain, data);
     for (column, ((motion, axis), origin)) in moving.chunks_exact_mut(3).zip(joints) {
         let c = linear_column(motion, axis, origin, &p_world.coords);
         column.copy_from_slice(c.as_slice());
@@ -360,6 +356,19 @@ pub fn point_jacobian_world(
     for column in still.chunks_exact_mut(3) {
         column.copy_from_slice(&[0.0; 3]);
     }
+}
+
+/// Each joint's motion with its world axis and origin ([`forward_kinematics`]'s), in chain
+/// order.
+fn joints_world<'a>(
+    chain: &'a Chain,
+    data: &'a KinematicsData,
+) -> impl Iterator<Item = ((&'a Motion, &'a Vector3<f64>), &'a Vector3<f64>)> {
+    chain
+        .motions
+        .iter()
+        .zip(&data.axes_world)
+        .zip(&data.origins_world)
 }
 
 #[inline]
@@ -394,11 +403,7 @@ pub fn frame_jacobian(
     let p = data.frames_world[frame.0].translation.vector;
     let moved_by = chain.frames[frame.0].moved_by;
     let (moving, still) = out.as_mut_slice().split_at_mut(6 * moved_by);
-    let joints = chain
-        .motions
-        .iter()
-        .zip(&data.axes_world)
-        .zip(&data.origins_world);
+    let joints = joints_world(chain, data);
     for (column, ((motion, axis), origin)) in moving.chunks_exact_mut(6).zip(joints) {
         let angular = match motion {
             Motion::Prismatic(_) => Vector3::zeros(),
@@ -485,11 +490,7 @@ pub fn link_axis_elevation(
     let grad = (Vector3::z() * norm2 - p * p.z) / (norm2 * norm);
     let moved_from = chain.frames[from.0].moved_by;
     let moved_to = chain.frames[to.0].moved_by;
-    let joints = chain
-        .motions
-        .iter()
-        .zip(&data.axes_world)
-        .zip(&data.origins_world);
+    let joints = joints_world(chain, data);
     let out = jac_cos_out.as_mut_slice();
     for (j, (out_j, ((motion, axis), o))) in out.iter_mut().zip(joints).enumerate() {
         let d_to = if j < moved_to {
