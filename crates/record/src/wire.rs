@@ -9,20 +9,12 @@
 //! with prost's.
 
 use foxglove::schemas::{FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3};
-
-/// Wire types of the fields used here.
-const VARINT: u8 = 0;
-const FIXED64: u8 = 1;
-const LENGTH_DELIMITED: u8 = 2;
+use prost::encoding::WireType::{self, LengthDelimited, SixtyFourBit, Varint};
+use prost::encoding::encoded_len_varint as varint_len;
 
 /// The key of field `tag` (below 16: one byte) with `wire_type`.
-const fn key(tag: u8, wire_type: u8) -> u8 {
-    (tag << 3) | wire_type
-}
-
-/// Bytes of `v` as a varint (prost's `encoded_len_varint`).
-fn varint_len(v: u64) -> usize {
-    ((((v | 1).leading_zeros() ^ 63) * 9 + 73) / 64) as usize
+const fn key(tag: u8, wire_type: WireType) -> u8 {
+    (tag << 3) | wire_type as u8
 }
 
 /// A cursor over the bytes a message takes, sized beforehand from the field lengths, so a
@@ -52,20 +44,20 @@ impl Cursor<'_> {
     }
 
     fn delimited_header(&mut self, tag: u8, len: usize) {
-        self.byte(key(tag, LENGTH_DELIMITED));
+        self.byte(key(tag, LengthDelimited));
         self.varint(len as u64);
     }
 
     fn double(&mut self, tag: u8, x: f64) {
         if x != 0.0 {
-            self.byte(key(tag, FIXED64));
+            self.byte(key(tag, SixtyFourBit));
             self.bytes(&x.to_le_bytes());
         }
     }
 
     fn uint32(&mut self, tag: u8, v: u32) {
         if v != 0 {
-            self.byte(key(tag, VARINT));
+            self.byte(key(tag, Varint));
             self.varint(u64::from(v));
         }
     }
