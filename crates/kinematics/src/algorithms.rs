@@ -51,18 +51,10 @@ fn any_chain(chain: &Chain, data: &mut KinematicsData, q: &[f64]) {
         match *motion {
             Motion::RevoluteZ => {
                 let (s, c) = (0.5 * q[j]).sin_cos();
-                let (w, x, y, z) = (origin_rot.w, origin_rot.i, origin_rot.j, origin_rot.k);
-                // origin · (c, 0, 0, s)
-                let m = Quaternion::new(w * c - z * s, x * c + y * s, y * c - x * s, z * c + w * s);
-                rot = UnitQuaternion::new_unchecked(rot.quaternion() * m);
+                let (turned, axis) = turn_z(rot.quaternion(), origin_rot, s, c);
+                rot = UnitQuaternion::new_unchecked(turned);
                 pos = joint_pos;
-                let r = rot.quaternion();
-                let (w, x, y, z) = (r.w, r.i, r.j, r.k);
-                data.axes_world[j] = Vector3::new(
-                    2.0 * (x * z + w * y),
-                    2.0 * (y * z - w * x),
-                    1.0 - 2.0 * (x * x + y * y),
-                );
+                data.axes_world[j] = axis;
             }
             Motion::Revolute(axis) => {
                 let (s, c) = (0.5 * q[j]).sin_cos();
@@ -144,31 +136,31 @@ fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q:
     }
 }
 
-/// One z-turning joint of [`revolute_z_chain`]: the world rotation after it,
-/// `rot · (origin · (c, 0, 0, s))`, and its world z axis, `rot`'s third column (the RevoluteZ
-/// arm of [`any_chain`]).
+/// One z-turning joint: the world rotation after it, `rot · (origin · (c, 0, 0, s))`, and
+/// its world z axis, the new rotation's third column (the RevoluteZ arm of [`any_chain`], and
+/// [`revolute_z_chain`]'s step where there are no SSE2 lanes).
+#[inline]
+fn turn_z(
+    rot: &Quaternion<f64>,
+    origin: &Quaternion<f64>,
+    s: f64,
+    c: f64,
+) -> (Quaternion<f64>, Vector3<f64>) {
+    let (w, x, y, z) = (origin.w, origin.i, origin.j, origin.k);
+    let m = Quaternion::new(w * c - z * s, x * c + y * s, y * c - x * s, z * c + w * s);
+    let r = rot * m;
+    let (w, x, y, z) = (r.w, r.i, r.j, r.k);
+    let axis = Vector3::new(
+        2.0 * (x * z + w * y),
+        2.0 * (y * z - w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    );
+    (r, axis)
+}
+
 #[cfg(not(target_arch = "x86_64"))]
 mod lanes {
-    use nalgebra::{Quaternion, Vector3};
-
-    #[inline]
-    pub(super) fn turn_z(
-        rot: &Quaternion<f64>,
-        origin: &Quaternion<f64>,
-        s: f64,
-        c: f64,
-    ) -> (Quaternion<f64>, Vector3<f64>) {
-        let (w, x, y, z) = (origin.w, origin.i, origin.j, origin.k);
-        let m = Quaternion::new(w * c - z * s, x * c + y * s, y * c - x * s, z * c + w * s);
-        let r = rot * m;
-        let (w, x, y, z) = (r.w, r.i, r.j, r.k);
-        let axis = Vector3::new(
-            2.0 * (x * z + w * y),
-            2.0 * (y * z - w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        );
-        (r, axis)
-    }
+    pub(super) use super::turn_z;
 }
 
 /// The same joint step on pairs of lanes, (x, y) and (z, w) (nalgebra's order of a
@@ -291,12 +283,12 @@ fn place_frame(
 
 #[inline]
 fn place(chain: &Chain, f: usize, rot: &UnitQuaternion<f64>, pos: &Vector3<f64>) -> Isometry3<f64> {
-    let body = Isometry3::from_parts(Translation3::from(*pos), *rot);
-    if chain.frame_is_body[f] {
-        body
-    } else {
-        body * chain.frames[f].offset_local
-    }
+    place_frame(
+        chain.frame_is_body[f],
+        &chain.frames[f].offset_local,
+        rot,
+        pos,
+    )
 }
 
 /// World position of the point `p_local` given in `frame`: oMf · p_local.
