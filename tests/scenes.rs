@@ -20,6 +20,16 @@ struct Trace {
     any_unsafe: Vec<bool>,
 }
 
+impl Trace {
+    /// The smallest distance of the run, over all points and ticks.
+    fn smallest_distance(&self) -> f64 {
+        self.min_distance
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
 fn run(scene: &str, policy: Policy, physics: PhysicsMode) -> (Summary, Trace) {
     run_with(scene, policy, physics, None)
 }
@@ -158,11 +168,7 @@ fn cluttered_scenes_keep_every_point_above_the_critical_distance() {
     for scene in ["cluttered-2.toml", "cluttered-3.toml"] {
         for policy in POLICIES {
             let (s, trace) = run(scene, policy, PhysicsMode::Rapier);
-            let min = trace
-                .min_distance
-                .iter()
-                .cloned()
-                .fold(f64::INFINITY, f64::min);
+            let min = trace.smallest_distance();
             assert!(min > 0.1, "{scene} {policy:?}: minimum distance {min} m");
             assert_eq!(s.contacts, 0, "{scene} {policy:?}: contact");
         }
@@ -179,11 +185,7 @@ fn cluttered_scenes_rarely_go_below_d_under_the_reports_instant_switch() {
         let (s, trace) = run_with(scene, Policy::OnDanger, PhysicsMode::Rapier, Some(0.0));
         let below = trace.min_distance.iter().filter(|&&d| d < 0.2).count();
         let fraction = below as f64 / trace.min_distance.len() as f64;
-        let min = trace
-            .min_distance
-            .iter()
-            .cloned()
-            .fold(f64::INFINITY, f64::min);
+        let min = trace.smallest_distance();
         eprintln!(
             "{scene}: below d {:.2} % of the time, minimum {min:.4} m",
             100.0 * fraction

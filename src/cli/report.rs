@@ -44,7 +44,7 @@ fn transition(s: &str) -> Result<Transition, String> {
     }
     super::run::transition(s)
         .map(|t| Transition(Some(t)))
-        .map_err(|e| e.replace("expected `instant`", "expected `instant`, `scene`"))
+        .map_err(|_| format!("expected `instant`, `scene` or a time >= 0 in seconds, got `{s}`"))
 }
 
 /// Progress and warnings on stderr; a closed or full stderr is ignored, never a panic.
