@@ -14,9 +14,7 @@ use crate::prelude::MultibodyJoint;
 #[cfg(feature = "dim3")]
 use crate::utils::mat_to_na;
 use crate::utils::{AngularInertiaOps, CrossProduct, CrossProductMatrix, IndexMut2, vect_to_na};
-use na::{
-    self, DMatrix, DVectorView, DVectorViewMut, Dyn, LU, OMatrix, SMatrix, SVector, StorageMut,
-};
+use na::{self, DMatrix, DVectorView, DVectorViewMut, Dyn, OMatrix, SMatrix, SVector, StorageMut};
 
 #[cfg(doc)]
 use crate::prelude::{GenericJoint, RigidBody};
@@ -215,6 +213,276 @@ fn add_tr_product_column(
     }
 }
 
+/// An LU factorization with partial pivoting of a multibody's mass matrix, kept from step to
+/// step: nalgebra's [`LU`](na::LU) bit for bit, in buffers that each factorization refills
+/// instead of allocating a copy of the matrix and a permutation. For the sizes of the common
+/// arms (6 and 7 DoFs) the factorization and the solves of contiguous columns are loops of
+/// constant length over the columns with nalgebra's arithmetic in its order: the pivot of
+/// `icamax` (the first entry of largest absolute value), the row swap, the column scaled by the
+/// inverse pivot (`coeffs *= 1 / diag`), then `gauss_step`'s `axpy` (`y = -a · x + y`) on each
+/// column to the right; the triangular solves' `axpy`s likewise
+/// (`solve_lower_triangular_with_diag_mut` with the unit diagonal, whose division by one is
+/// exact, and `solve_upper_triangular_mut`). nalgebra's `axpy` computes `a · x · 1 + 1 · y`,
+/// whose products by one are exact. Other sizes call nalgebra's own steps.
+#[cfg_attr(feature = "serde-serialize", derive(Serialize, Deserialize))]
+#[derive(Clone, Debug)]
+pub struct MassMatrixLu {
+    /// `L` below the diagonal (its unit diagonal implied) and `U` on and above, column-major,
+    /// as `LU` keeps them.
+    lu: DMatrix<Real>,
+    /// The row transpositions `(i, pivot)` in the order they were applied (`LU`'s
+    /// `PermutationSequence`).
+    swaps: Vec<(usize, usize)>,
+    /// Whether every entry of the factorization is finite: see
+    /// [`MassMatrixLu::solve_unit_mut`].
+    is_finite: bool,
+}
+
+impl Default for MassMatrixLu {
+    fn default() -> Self {
+        Self {
+            lu: DMatrix::zeros(0, 0),
+            swaps: Vec::new(),
+            is_finite: true,
+        }
+    }
+}
+
+/// Column `c` of a column-major `N × N` matrix.
+#[inline(always)]
+fn lu_column<const N: usize>(lu: &[Real], c: usize) -> &[Real; N] {
+    lu[c * N..(c + 1) * N].try_into().unwrap()
+}
+
+/// [`lu_column`], mutable.
+#[inline(always)]
+fn lu_column_mut<const N: usize>(lu: &mut [Real], c: usize) -> &mut [Real; N] {
+    (&mut lu[c * N..(c + 1) * N]).try_into().unwrap()
+}
+
+/// `LU::new`'s loop on a column-major `N × N` matrix (see [`MassMatrixLu`]).
+fn lu_factorize_fixed<const N: usize>(lu: &mut [Real], swaps: &mut Vec<(usize, usize)>) {
+    for i in 0..N {
+        // `icamax` on the column from the diagonal down.
+        let column = lu_column::<N>(lu, i);
+        let (mut piv, mut max) = (i, column[i].abs());
+        for r in i + 1..N {
+            if column[r].abs() > max {
+                (piv, max) = (r, column[r].abs());
+            }
+        }
+        let diag = column[piv];
+
+        if diag == 0.0 {
+            // No non-zero entries on this column.
+            continue;
+        }
+
+        if piv != i {
+            // `LU::new` swaps the rows in the columns to the left, `gauss_step_swap` in the
+            // pivot's column and, one before its `axpy`, in each column to the right.
+            swaps.push((i, piv));
+            for c in 0..N {
+                lu_column_mut::<N>(lu, c).swap(i, piv);
+            }
+        }
+
+        let inv_diag = 1.0 / diag;
+        let (left, right) = lu.split_at_mut((i + 1) * N);
+        let coeffs = lu_column_mut::<N>(left, i);
+        for r in i + 1..N {
+            coeffs[r] *= inv_diag;
+        }
+        let coeffs = &*coeffs;
+        for c in 0..N - 1 - i {
+            let column = lu_column_mut::<N>(right, c);
+            let a = -column[i];
+            for r in i + 1..N {
+                column[r] = a * coeffs[r] + column[r];
+            }
+        }
+    }
+}
+
+/// `solve_lower_triangular_with_diag_mut(b, 1.0)`'s steps from `from` on, on a column-major
+/// `N × N` factorization: `b[i + 1..] += -b[i] · L[i + 1.., i]` (nalgebra's `coeff = b[i] / 1`,
+/// exact).
+fn lu_solve_lower_fixed<const N: usize>(lu: &[Real], b: &mut [Real; N], from: usize) {
+    for i in from..N.saturating_sub(1) {
+        let column = lu_column::<N>(lu, i);
+        let a = -b[i];
+        for r in i + 1..N {
+            b[r] = a * column[r] + b[r];
+        }
+    }
+}
+
+/// `solve_upper_triangular_mut(b)` on one column of a column-major `N × N` factorization: from
+/// the last row up, `b[i] /= U[i, i]` then `b[..i] += -b[i] · U[..i, i]`; `false` (with `b` as
+/// far as it got) at a zero pivot.
+fn lu_solve_upper_fixed<const N: usize>(lu: &[Real], b: &mut [Real; N]) -> bool {
+    for i in (0..N).rev() {
+        let column = lu_column::<N>(lu, i);
+        let diag = column[i];
+        if diag == 0.0 {
+            return false;
+        }
+        let coeff = b[i] / diag;
+        b[i] = coeff;
+        let a = -coeff;
+        for r in 0..i {
+            b[r] = a * column[r] + b[r];
+        }
+    }
+    true
+}
+
+impl MassMatrixLu {
+    /// Factorizes the leading `dim × dim` block of `m`: what
+    /// `LU::new(m.view((0, 0), (dim, dim)).into_owned())` computes, into the kept buffers.
+    pub fn factorize(&mut self, m: &DMatrix<Real>, dim: usize) {
+        if self.lu.shape() != (dim, dim) {
+            self.lu = DMatrix::zeros(dim, dim);
+        }
+        if dim == m.nrows() {
+            self.lu.as_mut_slice().copy_from_slice(m.as_slice());
+        } else {
+            self.lu.copy_from(&m.view((0, 0), (dim, dim)));
+        }
+        self.swaps.clear();
+
+        match dim {
+            6 => lu_factorize_fixed::<6>(self.lu.as_mut_slice(), &mut self.swaps),
+            7 => lu_factorize_fixed::<7>(self.lu.as_mut_slice(), &mut self.swaps),
+            _ => {
+                // `LU::new`'s loop, with nalgebra's steps.
+                let matrix = &mut self.lu;
+                for i in 0..dim {
+                    let piv = matrix.view_range(i.., i).icamax() + i;
+                    let diag = matrix[(piv, i)];
+
+                    if diag == 0.0 {
+                        // No non-zero entries on this column.
+                        continue;
+                    }
+
+                    if piv != i {
+                        self.swaps.push((i, piv));
+                        matrix.columns_range_mut(..i).swap_rows(i, piv);
+                        na::linalg::gauss_step_swap(matrix, diag, i, piv);
+                    } else {
+                        na::linalg::gauss_step(matrix, diag, i);
+                    }
+                }
+            }
+        }
+
+        // Over the whole factorization (`U` too): one pass without branches.
+        self.is_finite = self
+            .lu
+            .as_slice()
+            .iter()
+            .fold(true, |finite, x| finite & x.is_finite());
+    }
+
+    /// The factorized matrix's dimension.
+    pub fn dim(&self) -> usize {
+        self.lu.nrows()
+    }
+
+    /// `L` and `U` in one matrix, as [`LU`](na::LU) keeps them internally.
+    pub fn lu_internal(&self) -> &DMatrix<Real> {
+        &self.lu
+    }
+
+    /// Solves `A x = b` in place (`b` becomes `x`), as `LU::solve_mut`: the row swaps, then the
+    /// unit lower and the upper triangular solves (nalgebra's). Returns `false` if `U` is
+    /// singular.
+    pub fn solve_mut<R2: na::Dim, C2: na::Dim, S2>(
+        &self,
+        b: &mut na::Matrix<Real, R2, C2, S2>,
+    ) -> bool
+    where
+        S2: StorageMut<Real, R2, C2>,
+        na::constraint::ShapeConstraint: na::constraint::SameNumberOfRows<R2, Dyn>,
+    {
+        assert_eq!(
+            self.lu.nrows(),
+            b.nrows(),
+            "LU solve matrix dimension mismatch."
+        );
+        for &(i, piv) in &self.swaps {
+            b.swap_rows(i, piv);
+        }
+        let _ = self.lu.solve_lower_triangular_with_diag_mut(b, 1.0);
+        self.lu.solve_upper_triangular_mut(b)
+    }
+
+    /// [`MassMatrixLu::solve_mut`] for one contiguous column, bit for bit.
+    pub fn solve_column_mut(&self, b: &mut [Real]) -> bool {
+        assert_eq!(
+            self.lu.nrows(),
+            b.len(),
+            "LU solve matrix dimension mismatch."
+        );
+        for &(i, piv) in &self.swaps {
+            b.swap(i, piv);
+        }
+        self.solve_lower_and_upper(b, 0)
+    }
+
+    /// Writes `A⁻¹ e_k` into `b` (the `k`-th unit vector solved, as `solve_mut` on `b = e_k`
+    /// solves it, bit for bit). The row swaps move the one of `e_k` to a row `p`, and the unit
+    /// lower triangular solve's steps before `p` scale the columns of `L` by the zeros above
+    /// it: they add `-0 · L[j, i] = ±0` to entries that are `+0` or the one, which changes
+    /// none of them (for a finite `L`; a factorization with a non-finite entry takes the
+    /// full solve). So that solve starts at row `p`.
+    pub fn solve_unit_mut(&self, k: usize, b: &mut [Real]) -> bool {
+        assert_eq!(
+            self.lu.nrows(),
+            b.len(),
+            "LU solve matrix dimension mismatch."
+        );
+        b.fill(0.0);
+        // Where the swaps take row `k`.
+        let mut p = k;
+        for &(i, piv) in &self.swaps {
+            if p == i {
+                p = piv;
+            } else if p == piv {
+                p = i;
+            }
+        }
+        b[p] = 1.0;
+        self.solve_lower_and_upper(b, if self.is_finite { p } else { 0 })
+    }
+
+    /// The lower triangular solve's steps from `from` on, then the upper triangular solve.
+    fn solve_lower_and_upper(&self, b: &mut [Real], from: usize) -> bool {
+        let lu = self.lu.as_slice();
+        match b.len() {
+            6 => {
+                let b: &mut [Real; 6] = b.try_into().unwrap();
+                lu_solve_lower_fixed::<6>(lu, b, from);
+                lu_solve_upper_fixed::<6>(lu, b)
+            }
+            7 => {
+                let b: &mut [Real; 7] = b.try_into().unwrap();
+                lu_solve_lower_fixed::<7>(lu, b, from);
+                lu_solve_upper_fixed::<7>(lu, b)
+            }
+            dim => {
+                let mut b = na::DVectorViewMut::from_slice(b, dim);
+                let _ = self
+                    .lu
+                    .view_range(from.., from..)
+                    .solve_lower_triangular_with_diag_mut(&mut b.rows_range_mut(from..), 1.0);
+                self.lu.solve_upper_triangular_mut(&mut b)
+            }
+        }
+    }
+}
+
 /// A holonomic coupling between two generalized coordinates of a single
 /// [`Multibody`], `q2 = coeff · q1 + offset`, enforced as a velocity-level
 /// equality constraint. This is how MuJoCo's `<equality><joint>` (a polynomial
@@ -299,13 +567,13 @@ pub struct Multibody {
     //       move dofs from/to a format that matches the augmented mass.
     // TODO: use sparse matrices?
     augmented_mass: DMatrix<Real>,
-    inv_augmented_mass: LU<Real, Dyn, Dyn>,
+    inv_augmented_mass: MassMatrixLu,
     // The indexing sequence for moving all kinematics degrees of
     // freedoms to the end of the generalized coordinates vector.
     augmented_mass_indices: IndexSequence,
 
     acc_augmented_mass: DMatrix<Real>,
-    acc_inv_augmented_mass: LU<Real, Dyn, Dyn>,
+    acc_inv_augmented_mass: MassMatrixLu,
 
     ndofs: usize,
     pub(crate) root_is_dynamic: bool,
@@ -350,9 +618,9 @@ impl Multibody {
             accelerations: DVector::zeros(0),
             body_jacobians: Vec::new(),
             augmented_mass: DMatrix::zeros(0, 0),
-            inv_augmented_mass: LU::new(DMatrix::zeros(0, 0)),
+            inv_augmented_mass: MassMatrixLu::default(),
             acc_augmented_mass: DMatrix::zeros(0, 0),
-            acc_inv_augmented_mass: LU::new(DMatrix::zeros(0, 0)),
+            acc_inv_augmented_mass: MassMatrixLu::default(),
             augmented_mass_indices: IndexSequence::new(),
             ndofs: 0,
             solver_id: 0,
@@ -557,7 +825,7 @@ impl Multibody {
     }
 
     /// The inverse augmented mass matrix of this multibody.
-    pub fn inv_augmented_mass(&self) -> &LU<Real, Dyn, Dyn> {
+    pub fn inv_augmented_mass(&self) -> &MassMatrixLu {
         &self.inv_augmented_mass
     }
 
@@ -848,7 +1116,8 @@ impl Multibody {
 
         self.augmented_mass_indices
             .with_rearranged_rows_mut(&mut self.accelerations, |accs| {
-                self.acc_inv_augmented_mass.solve_mut(accs);
+                self.acc_inv_augmented_mass
+                    .solve_column_mut(accs.as_mut_slice());
             });
 
         if check_implicit_coriolis_divergence {
@@ -1207,7 +1476,11 @@ impl Multibody {
             let link_columns = columns_mut(coriolis_v.as_mut_slice(), DIM, active)
                 .zip(columns(coriolis_w.as_slice(), ANG_DIM, active))
                 .zip(columns(rb_j.as_slice(), SPATIAL_DIM, active))
-                .zip(columns_mut(self.i_coriolis_dt.as_mut_slice(), SPATIAL_DIM, active));
+                .zip(columns_mut(
+                    self.i_coriolis_dt.as_mut_slice(),
+                    SPATIAL_DIM,
+                    active,
+                ));
             for (((cv, cw), rb_jc), out) in link_columns {
                 gemv_column(cv, 1.0, &shift_cross_tr, cw, 1.0);
                 gemv_column(cv, 1.0, &rb_j_w_factor, &rb_jc[DIM..], 1.0);
@@ -1285,18 +1558,11 @@ impl Multibody {
         self.augmented_mass_indices
             .rearrange_rows(&mut self.augmented_mass, true);
 
-        // TODO: avoid allocation inside LU at each timestep.
-        // Without kinematic DoFs the block is the whole matrix: one contiguous copy instead
-        // of an element-wise one through a view.
-        let leading_block = |m: &DMatrix<Real>| {
-            if effective_dim == m.nrows() {
-                m.clone()
-            } else {
-                m.view((0, 0), (effective_dim, effective_dim)).into_owned()
-            }
-        };
-        self.acc_inv_augmented_mass = LU::new(leading_block(&self.acc_augmented_mass));
-        self.inv_augmented_mass = LU::new(leading_block(&self.augmented_mass));
+        // Into the factorizations' kept buffers (no allocation once the sizes are known).
+        self.acc_inv_augmented_mass
+            .factorize(&self.acc_augmented_mass, effective_dim);
+        self.inv_augmented_mass
+            .factorize(&self.augmented_mass, effective_dim);
     }
 
     /// Per-DoF inverse joint-space inertia `diag(M⁻¹)` at the current configuration, where `M`
@@ -2129,14 +2395,18 @@ mod test {
     #[cfg(feature = "dim3")]
     #[test]
     fn column_kernels_match_nalgebra_bit_for_bit() {
-        use super::{
-            Jacobian, add_tr_product_column, add_tr_products, gemm_columns, gemv_column,
-        };
+        use super::{Jacobian, add_tr_product_column, add_tr_products, gemm_columns, gemv_column};
         use na::{DMatrix, Matrix3, Matrix3xX, SVector};
         let bits = |m: &[Real]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         let (n, active) = (7, 5);
         let a = Matrix3::from_fn(|r, c| irregular(100 + 3 * r + c));
-        for (alpha, beta) in [(1.0, 1.0), (-1.0, 1.0), (2.0, 1.0), (1.0e-3, 0.0), (0.7, 1.3)] {
+        for (alpha, beta) in [
+            (1.0, 1.0),
+            (-1.0, 1.0),
+            (2.0, 1.0),
+            (1.0e-3, 0.0),
+            (0.7, 1.3),
+        ] {
             // 3 × n += a · (rows 3..6 of a 6 × n), as `coriolis_v += factor · J_w`.
             let x = Jacobian::<Real>::from_fn(n, |r, c| irregular(7 * r + c));
             let y0 = Matrix3xX::<Real>::from_fn(n, |r, c| irregular(50 + 5 * r + c));
@@ -2148,7 +2418,14 @@ mod test {
                 beta,
             );
             let mut got = y0.clone();
-            gemm_columns((got.as_mut_slice(), 3, 0), alpha, &a, (x.as_slice(), 6, 3), active, beta);
+            gemm_columns(
+                (got.as_mut_slice(), 3, 0),
+                alpha,
+                &a,
+                (x.as_slice(), 6, 3),
+                active,
+                beta,
+            );
             assert_eq!(bits(got.as_slice()), bits(expected.as_slice()));
 
             // In place on one 6 × n matrix: rows 0..3 += a · rows 3..6.
@@ -2183,12 +2460,133 @@ mod test {
         let mut j = j;
         j.columns_mut(active, n - active).fill(0.0);
         let f = SVector::<Real, 6>::from_fn(|r, _| irregular(500 + r));
-        let y0 = na::DVector::<Real>::from_fn(n, |r, _| if r < active { irregular(600 + r) } else { 0.0 });
+        let y0 = na::DVector::<Real>::from_fn(
+            n,
+            |r, _| if r < active { irregular(600 + r) } else { 0.0 },
+        );
         let mut expected = y0.clone();
         expected.gemv_tr(1.0, &j, &f, 1.0);
         let mut got = y0;
         add_tr_product_column(&mut got, active, &j, &f);
         assert_eq!(bits(got.as_slice()), bits(expected.as_slice()));
+    }
+
+    /// The kept factorization gives nalgebra's `LU` bit for bit: its `L` and `U`, and its solves
+    /// of vectors, matrices and unit vectors (the unit-vector solve skipping the zeros above
+    /// the one), compared as bits so that a zero of the other sign fails. One factorization
+    /// object is refilled for every case: sizes up and down, leading blocks of a larger matrix,
+    /// pivoting, a zero column, blocks whose solutions have zeros of both signs, non-finite
+    /// entries.
+    #[test]
+    fn mass_matrix_lu_matches_nalgebra_lu_bit_for_bit() {
+        use super::MassMatrixLu;
+        use na::{DMatrix, LU};
+        let bits = |m: &[Real]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let wave = |k: usize| ((k * 37 + 11) as Real * 0.618_033_988_7).sin();
+        let mut cases: Vec<(DMatrix<Real>, usize)> = Vec::new();
+        for n in [1, 2, 3, 5, 6, 7, 8] {
+            // Symmetric positive definite, as a mass matrix.
+            let b = DMatrix::<Real>::from_fn(n, n, |r, c| wave(100 + 9 * r + c));
+            let spd = b.transpose() * &b + DMatrix::<Real>::identity(n, n) * 0.1;
+            cases.push((spd.clone(), n));
+            // The leading block of a larger matrix (DoFs removed at the end).
+            if n > 2 {
+                cases.push((spd, n - 2));
+            }
+            // Irregular, which pivots.
+            cases.push((
+                DMatrix::from_fn(n, n, |r, c| wave(7 * r + 3 * c) * (1.0 + r as Real)),
+                n,
+            ));
+            // Block diagonal with a negative definite block: exact zeros in the solutions.
+            cases.push((
+                DMatrix::from_fn(n, n, |r, c| match (r < n / 2, c < n / 2) {
+                    (true, true) => {
+                        if r == c {
+                            3.0
+                        } else {
+                            -0.5 * wave(r + c)
+                        }
+                    }
+                    (false, false) => {
+                        if r == c {
+                            -2.0 - r as Real
+                        } else {
+                            0.25 * wave(r * c)
+                        }
+                    }
+                    _ => 0.0,
+                }),
+                n,
+            ));
+        }
+        // A zero column (skipped pivot) and non-finite entries.
+        let mut zero_column = DMatrix::<Real>::from_fn(4, 4, |r, c| wave(50 + 4 * r + c));
+        zero_column.column_mut(1).fill(0.0);
+        cases.push((zero_column, 4));
+        for bad in [Real::INFINITY, Real::NAN, Real::MIN_POSITIVE / 8.0] {
+            let mut m = DMatrix::<Real>::from_fn(4, 4, |r, c| {
+                wave(60 + 4 * r + c) + (r == c) as u8 as Real * 4.0
+            });
+            m[(2, 1)] = bad;
+            cases.push((m.clone(), 4));
+            m[(2, 1)] = 1.0;
+            m.column_mut(0).scale_mut(bad);
+            cases.push((m, 4));
+        }
+
+        let mut lu = MassMatrixLu::default();
+        let (mut pivoted, mut signed_zeros, mut non_finite) = (false, false, false);
+        for (m, dim) in &cases {
+            let dim = *dim;
+            lu.factorize(m, dim);
+            let expected = LU::new(m.view((0, 0), (dim, dim)).into_owned());
+            assert_eq!(lu.dim(), dim);
+            pivoted |= !lu.swaps.is_empty();
+            non_finite |= !lu.is_finite;
+
+            // The factors.
+            let factors = lu.lu_internal();
+            let l = DMatrix::from_fn(dim, dim, |r, c| match r.cmp(&c) {
+                core::cmp::Ordering::Greater => factors[(r, c)],
+                core::cmp::Ordering::Equal => 1.0,
+                core::cmp::Ordering::Less => 0.0,
+            });
+            let u = DMatrix::from_fn(dim, dim, |r, c| if r <= c { factors[(r, c)] } else { 0.0 });
+            assert_eq!(bits(l.as_slice()), bits(expected.l().as_slice()));
+            assert_eq!(bits(u.as_slice()), bits(expected.u().as_slice()));
+
+            // A vector and a matrix.
+            let x = DMatrix::<Real>::from_fn(dim, 3, |r, c| wave(200 + 3 * r + c));
+            let (mut got, mut want) = (x.clone(), x.clone());
+            assert_eq!(lu.solve_mut(&mut got), expected.solve_mut(&mut want));
+            assert_eq!(bits(got.as_slice()), bits(want.as_slice()));
+
+            // One column over slices, as the accelerations are solved.
+            let mut got = x.column(0).into_owned();
+            let mut want = got.clone();
+            assert_eq!(
+                lu.solve_column_mut(got.as_mut_slice()),
+                expected.solve_mut(&mut want)
+            );
+            assert_eq!(bits(got.as_slice()), bits(want.as_slice()));
+
+            // Each unit vector, as the joint constraints solve it: rows of a longer vector.
+            for k in 0..dim {
+                let mut want = na::DVector::<Real>::zeros(dim);
+                want[k] = 1.0;
+                let want_ok = expected.solve_mut(&mut want);
+                let mut buffer = na::DVector::<Real>::from_element(dim + 3, -7.0);
+                let got_ok = lu.solve_unit_mut(k, &mut buffer.as_mut_slice()[2..2 + dim]);
+                assert_eq!(got_ok, want_ok);
+                assert_eq!(bits(&buffer.as_slice()[2..2 + dim]), bits(want.as_slice()));
+                assert_eq!(buffer[0], -7.0);
+                assert_eq!(buffer[dim + 2], -7.0);
+                signed_zeros |= want.iter().any(|x| *x == 0.0 && x.is_sign_negative())
+                    && want.iter().any(|x| *x == 0.0 && x.is_sign_positive());
+            }
+        }
+        assert!(pivoted && signed_zeros && non_finite);
     }
 
     /// The structured body quadforms equal the two dense `quadform`s with the 6 × 6 spatial
@@ -2295,11 +2693,17 @@ mod test {
         };
         check(&mut world, false);
 
-        let mb = world.multibody_joints.get_multibody_mut(id.multibody).unwrap();
+        let mb = world
+            .multibody_joints
+            .get_multibody_mut(id.multibody)
+            .unwrap();
         mb.link_mut(2).unwrap().joint.apply_displacement(&[0.1]);
         check(&mut world, true);
 
-        let mb = world.multibody_joints.get_multibody_mut(id.multibody).unwrap();
+        let mb = world
+            .multibody_joints
+            .get_multibody_mut(id.multibody)
+            .unwrap();
         mb.link_mut(1)
             .unwrap()
             .joint
@@ -2311,7 +2715,11 @@ mod test {
         check(&mut world, true);
 
         world.bodies[handles[2]].set_additional_mass_properties(
-            MassProperties::new(Vector::new(0.0, 0.3, 0.0), 1.0, Vector::new(0.01, 0.02, 0.03)),
+            MassProperties::new(
+                Vector::new(0.0, 0.3, 0.0),
+                1.0,
+                Vector::new(0.01, 0.02, 0.03),
+            ),
             true,
         );
         let colliders = &world.colliders;
@@ -2342,7 +2750,10 @@ mod test {
             // Rapier's limits are soft: a small overshoot, corrected over the next steps.
             assert!(q.iter().all(|q| q.abs() < 0.1), "{q:?}");
         }
-        assert!(swing > 0.5, "the free chain swings through the tight limits: {swing}");
+        assert!(
+            swing > 0.5,
+            "the free chain swings through the tight limits: {swing}"
+        );
         assert_eq!(coords(&free, h_free[3]), coords(&wide, h_wide[3]));
     }
 

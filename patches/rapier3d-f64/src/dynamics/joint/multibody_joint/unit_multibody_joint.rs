@@ -62,12 +62,13 @@ pub fn unit_joint_limit_constraint(
     let rhs_wo_bias = 0.0;
 
     let dof_j_id = *j_id + dof_id + link.assembly_id;
-    jacobians.as_mut_slice()[*j_id..*j_id + ndofs * 2].fill(0.0);
+    jacobians.as_mut_slice()[*j_id..*j_id + ndofs].fill(0.0);
     jacobians[dof_j_id] = 1.0;
-    jacobians[dof_j_id + ndofs] = 1.0;
-    multibody
-        .inv_augmented_mass()
-        .solve_mut(&mut jacobians.rows_mut(*j_id + ndofs, ndofs));
+    // M⁻¹ J for the unit J: the unit vector's solve, which skips the zeros above its one.
+    multibody.inv_augmented_mass().solve_unit_mut(
+        dof_id + link.assembly_id,
+        &mut jacobians.as_mut_slice()[*j_id + ndofs..*j_id + 2 * ndofs],
+    );
 
     let lhs = jacobians[dof_j_id + ndofs]; // = J^t * M^-1 J
     let impulse_bounds = [
@@ -125,12 +126,13 @@ pub fn unit_joint_friction_constraint(
     let cfm_coeff = softness.cfm_coeff(params.dt);
 
     let dof_j_id = *j_id + dof_id + link.assembly_id;
-    jacobians.as_mut_slice()[*j_id..*j_id + ndofs * 2].fill(0.0);
+    jacobians.as_mut_slice()[*j_id..*j_id + ndofs].fill(0.0);
     jacobians[dof_j_id] = 1.0;
-    jacobians[dof_j_id + ndofs] = 1.0;
-    multibody
-        .inv_augmented_mass()
-        .solve_mut(&mut jacobians.rows_mut(*j_id + ndofs, ndofs));
+    // M⁻¹ J for the unit J: the unit vector's solve, which skips the zeros above its one.
+    multibody.inv_augmented_mass().solve_unit_mut(
+        dof_id + link.assembly_id,
+        &mut jacobians.as_mut_slice()[*j_id + ndofs..*j_id + 2 * ndofs],
+    );
 
     let lhs = jacobians[dof_j_id + ndofs]; // = J^t * M^-1 J
     let max_impulse = friction * params.dt;
@@ -182,12 +184,13 @@ pub fn unit_joint_motor_constraint(
     let motor_params = motor.motor_params(params.dt);
 
     let dof_j_id = *j_id + dof_id + link.assembly_id;
-    jacobians.as_mut_slice()[*j_id..*j_id + ndofs * 2].fill(0.0);
+    jacobians.as_mut_slice()[*j_id..*j_id + ndofs].fill(0.0);
     jacobians[dof_j_id] = 1.0;
-    jacobians[dof_j_id + ndofs] = 1.0;
-    multibody
-        .inv_augmented_mass()
-        .solve_mut(&mut jacobians.rows_mut(*j_id + ndofs, ndofs));
+    // M⁻¹ J for the unit J: the unit vector's solve, which skips the zeros above its one.
+    multibody.inv_augmented_mass().solve_unit_mut(
+        dof_id + link.assembly_id,
+        &mut jacobians.as_mut_slice()[*j_id + ndofs..*j_id + 2 * ndofs],
+    );
 
     let lhs = jacobians[dof_j_id + ndofs]; // = J^t * M^-1 J
     let impulse_bounds = [-motor_params.max_impulse, motor_params.max_impulse];
