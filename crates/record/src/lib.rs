@@ -5,6 +5,7 @@ pub mod messages;
 pub mod read;
 pub mod recover;
 pub mod scene;
+mod tick;
 mod wire;
 
 pub use control::TickFrame;
@@ -12,7 +13,7 @@ use control::{ObstacleShape, SinkError, TickSink};
 use foxglove::Encode;
 use foxglove::schemas::{
     FrameTransform, FrameTransforms, JointState, JointStates, Quaternion, SceneEntity, SceneUpdate,
-    SpherePrimitive, Timestamp, Vector3,
+    Timestamp, Vector3,
 };
 use kinematics::text::io_message;
 use kinematics::{Chain, FrameId, Robot};
@@ -29,6 +30,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, mpsc};
+use tick::{Layout, TickData};
 
 /// Everything that does not change during a run, written once at t = 0.
 pub struct RecordingSetup<'a> {
@@ -74,8 +76,8 @@ pub struct RecordOptions {
     /// zstd worker threads; 0 compresses on the caller's thread. Part of the output's
     /// determinism: the same value gives the same bytes.
     pub compression_threads: u32,
-    /// Encode, write and compress on a thread of the recorder's own, so `log_tick` only fills
-    /// the tick's messages (into batches recycled between the two threads). The bytes written
+    /// Encode, write and compress on a thread of the recorder's own, so `log_tick` only copies
+    /// the tick's numbers (into batches recycled between the two threads). The bytes written
     /// are the same either way.
     pub background: bool,
 }
@@ -480,18 +482,19 @@ impl Out {
     }
 }
 
-/// Ticks for the writer thread: each tick's log time and messages, filled on the caller's
-/// thread and encoded on the writer's. The batches go back and forth between the two, so their
-/// messages are reused like the recorder's own.
+/// Ticks for the writer thread: each tick's numbers, copied on the caller's thread and turned
+/// into messages on the writer's. The batches go back and forth between the two, so their
+/// storage is reused.
 struct Batch {
-    ticks: Vec<(u64, Messages)>,
+    ticks: Vec<TickData>,
     len: usize,
 }
 
 impl Batch {
-    fn new(template: &Messages) -> Batch {
+    /// `slots` empty ticks (no storage until they are filled).
+    fn new(slots: usize) -> Batch {
         Batch {
-            ticks: vec![(0, template.clone()); BATCH_TICKS],
+            ticks: (0..slots).map(|_| TickData::default()).collect(),
             len: 0,
         }
     }
@@ -501,47 +504,55 @@ impl Batch {
 const BATCH_TICKS: usize = 16;
 /// Batches queued for the writer thread before `log_tick` waits for it.
 const QUEUE_BATCHES: usize = 8;
+/// Batches in all: the queue's, the one the writer thread writes and the one `log_tick` fills.
+/// Once all exist, `log_tick` waits for the writer thread to give one back.
+const POOL_BATCHES: usize = QUEUE_BATCHES + 2;
 
 /// Where encoded ticks go: written on the caller's thread, or handed to a writer thread
 /// through a bounded queue (the batches are recycled: memory stays bounded).
 enum Sink {
-    Inline(Box<Out>),
+    Inline(Box<Writer>),
     Background {
         full: mpsc::SyncSender<Batch>,
         free: mpsc::Receiver<Batch>,
-        thread: std::thread::JoinHandle<(Out, Result<(), RecordError>)>,
+        /// Batches made so far, at most [`POOL_BATCHES`].
+        batches: usize,
+        thread: std::thread::JoinHandle<(Writer, Result<(), RecordError>)>,
         failed: Arc<AtomicBool>,
     },
 }
 
 impl Sink {
-    fn spawn(mut out: Out, channels: Channels) -> Result<Sink, RecordError> {
-        let path = out.path.clone();
+    fn spawn(mut writer: Writer) -> Result<Sink, RecordError> {
+        let path = writer.out.path.clone();
         let (full, full_rx) = mpsc::sync_channel::<Batch>(QUEUE_BATCHES);
-        let (free_tx, free) = mpsc::sync_channel::<Batch>(QUEUE_BATCHES + 2);
+        // Room for every batch: none is ever dropped, so `log_tick` can wait for one.
+        let (free_tx, free) = mpsc::sync_channel::<Batch>(POOL_BATCHES);
         let failed = Arc::new(AtomicBool::new(false));
         let flag = failed.clone();
         let thread = std::thread::Builder::new()
             .name("mcap-writer".into())
             .spawn(move || {
                 let mut result = Ok(());
-                for batch in full_rx {
+                for mut batch in full_rx {
                     if result.is_ok() {
-                        result = batch.ticks[..batch.len]
-                            .iter()
-                            .try_for_each(|(ns, m)| out.write_tick(&channels, *ns, m));
+                        let len = batch.len;
+                        result = batch.ticks[..len]
+                            .iter_mut()
+                            .try_for_each(|d| writer.write_tick(d));
                         flag.store(result.is_err(), Ordering::Release);
                     }
                     // The receiver may be gone (recorder finishing); the batch is then freed.
                     let _ = free_tx.try_send(batch);
                 }
-                (out, result)
+                (writer, result)
             });
         // On failure the closure, and with it the writer, is dropped: the file is finished.
         let thread = thread.map_err(|source| RecordError::Thread { path, source })?;
         Ok(Sink::Background {
             full,
             free,
+            batches: 1,
             thread,
             failed,
         })
@@ -550,14 +561,14 @@ impl Sink {
     /// Stops the writer thread (if any) once it has written everything queued.
     fn into_out(self) -> Result<Out, RecordError> {
         match self {
-            Sink::Inline(out) => Ok(*out),
+            Sink::Inline(writer) => Ok(writer.out),
             Sink::Background {
                 full, free, thread, ..
             } => {
                 drop(full);
                 drop(free);
-                let (out, result) = thread.join().expect("the MCAP writer thread panicked");
-                result.map(|()| out)
+                let (writer, result) = thread.join().expect("the MCAP writer thread panicked");
+                result.map(|()| writer.out)
             }
         }
     }
@@ -565,18 +576,18 @@ impl Sink {
 
 /// The bounded solve's saturated joints and task scales (`/command`, `/control/tasks`) and
 /// the blend after a reordering (`/control/priority`); returns the messages for the rest.
-fn bounded_solve<'a>(m: &'a mut Messages, rec: &control::TickRecord) -> &'a mut Messages {
+fn bounded_solve<'a>(m: &'a mut Messages, d: &TickData) -> &'a mut Messages {
     let c = &mut m.command;
     c.saturated.clear();
-    c.saturated.extend_from_slice(&rec.saturated);
-    let in_stack = rec.tasks.iter().filter(|t| t.in_stack);
+    c.saturated.extend_from_slice(&d.saturated);
+    let in_stack = d.tasks.iter().filter(|t| t.in_stack);
     c.min_task_scale = Some(in_stack.map(|t| t.scale).fold(1.0, f64::min));
-    c.acceleration_scale = Some(rec.acceleration_scale);
-    m.tasks.tasks.resize_with(rec.tasks.len(), Task::default);
-    for (dst, src) in m.tasks.tasks.iter_mut().zip(&rec.tasks) {
+    c.acceleration_scale = Some(d.acceleration_scale);
+    m.tasks.tasks.resize_with(d.tasks.len(), Task::default);
+    for (dst, src) in m.tasks.tasks.iter_mut().zip(&d.tasks) {
         dst.scale = src.scale;
     }
-    m.priority.transition = rec.transition;
+    m.priority.transition = d.transition;
     m
 }
 
@@ -594,7 +605,7 @@ struct Channels {
 
 /// The per-tick messages, built once and updated in place (no allocation per tick once the
 /// stack has reached its largest size).
-#[derive(Clone, Default)]
+#[derive(Default)]
 struct Messages {
     tf: FrameTransforms,
     joint_states: JointStates,
@@ -605,6 +616,21 @@ struct Messages {
     desired: SceneUpdate,
 }
 
+/// The file and the per-tick messages built from each tick's numbers: the writer thread's (or,
+/// inline, the caller's).
+struct Writer {
+    out: Out,
+    channels: Channels,
+    msgs: Messages,
+    /// The layout of the last tick written.
+    layout: Layout,
+    /// The chain's base is itself named `world`: no world -> world transform.
+    root_is_world: bool,
+    /// Links off the chain (`kinematics::branches`), each a constant transform in its parent.
+    branches: Vec<Isometry3<f64>>,
+    obstacle_names: Vec<String>,
+}
+
 /// Writes one run to an MCAP file. Dropping it without [`Recorder::finish`] still closes the
 /// file (the `mcap` writer finishes on drop), without the `run_end` metadata.
 pub struct Recorder {
@@ -612,20 +638,12 @@ pub struct Recorder {
     path: PathBuf,
     /// `None` only while finishing.
     sink: Option<Sink>,
-    /// The ticks filled for the writer thread (background sink only).
+    /// The ticks filled for the writer thread (the inline sink's: one, written at once).
     batch: Batch,
-    channels: Channels,
-    /// The messages of the inline sink; the template of the background sink's batches.
-    msgs: Messages,
-    /// The desired point's sphere of the last tick: `place_desired` keeps it when a tick has no
-    /// desired point, and the background sink's batches are filled out of order.
-    last_desired: SpherePrimitive,
+    /// The layout of the last tick filled (none before the first).
+    layout: Option<Layout>,
     frames: Vec<FrameId>,
-    /// The chain's base is itself named `world`: no world -> world transform.
-    root_is_world: bool,
-    /// Links off the chain (`kinematics::branches`), each a constant transform in its parent.
-    branches: Vec<Isometry3<f64>>,
-    obstacle_names: Vec<String>,
+    obstacles: usize,
     dof: usize,
     start_offset_ns: u64,
     ticks: u64,
@@ -892,50 +910,34 @@ impl Recorder {
             stamp,
         );
 
-        let sink = if options.background {
-            Sink::spawn(out, channels)?
+        let obstacles = obstacle_names.len();
+        let writer = Writer {
+            out,
+            channels,
+            msgs,
+            layout: Layout::default(),
+            root_is_world,
+            branches: branches.iter().map(|b| b.parent_from_link).collect(),
+            obstacle_names,
+        };
+        let (sink, slots) = if options.background {
+            (Sink::spawn(writer)?, BATCH_TICKS)
         } else {
-            Sink::Inline(Box::new(out))
+            (Sink::Inline(Box::new(writer)), 1)
         };
         Ok(Recorder {
             path: path.to_path_buf(),
             sink: Some(sink),
-            batch: Batch::new(&msgs),
-            channels,
-            last_desired: msgs.desired.entities[0].spheres[0],
-            msgs,
+            batch: Batch::new(slots),
+            layout: None,
             frames,
-            root_is_world,
-            branches: branches.iter().map(|b| b.parent_from_link).collect(),
-            obstacle_names,
+            obstacles,
             dof: chain.dof(),
             start_offset_ns: t0,
             ticks: 0,
             last_t: None,
             skipped_meshes,
         })
-    }
-
-    /// `/tf` at this tick in `tf` (the layout of [`tf_layout`]).
-    fn fill_tf(&self, tf: &mut FrameTransforms, tick: &TickFrame, stamp: Timestamp) {
-        let skip = usize::from(self.root_is_world);
-        let transforms = &mut tf.transforms;
-        let (links, rest) = transforms.split_at_mut(self.frames.len() - skip);
-        let (branches, obstacles) = rest.split_at_mut(self.branches.len());
-        let mut parent_world = Isometry3::identity();
-        for (i, &f) in self.frames.iter().enumerate() {
-            let world = tick.kinematics.frame_pose(f);
-            if i >= skip {
-                set_transform(&mut links[i - skip], stamp, &(parent_world.inv_mul(world)));
-            }
-            parent_world = *world;
-        }
-        for (tf, pose) in branches.iter_mut().zip(&self.branches) {
-            set_transform(tf, stamp, pose);
-        }
-        for (tf, pose) in obstacles.iter_mut().zip(tick.obstacle_poses) {
-            set_transform(tf, stamp, pose);
-        }
     }
 
     /// Logs one message on every per-tick topic at log time `start_offset_ns + t`.
@@ -957,87 +959,60 @@ impl Recorder {
         check_len("qdot_applied", self.dof, tick.qdot_applied.len())?;
         check_len("qdot_cmd", self.dof, rec.qdot_cmd.len())?;
         check_len("qdot_solver", self.dof, rec.qdot_solver.len())?;
-        check_len(
-            "obstacle_poses",
-            self.obstacle_names.len(),
-            tick.obstacle_poses.len(),
-        )?;
+        check_len("obstacle_poses", self.obstacles, tick.obstacle_poses.len())?;
         self.last_t = Some(tick.t);
-        let stamp = timestamp(ns);
-        // The inline sink's messages, or the next free slot of the background sink's batch.
-        let mut m = match &self.sink {
-            Some(Sink::Background { .. }) => {
-                let slot = &mut self.batch.ticks[self.batch.len];
-                slot.0 = ns;
-                std::mem::take(&mut slot.1)
-            }
-            _ => std::mem::take(&mut self.msgs),
-        };
-        self.fill(&mut m, tick, stamp);
-        let written = match self.sink.as_mut() {
-            None => Err(RecordError::Closed),
-            Some(Sink::Inline(out)) => out.write_tick(&self.channels, ns, &m),
-            Some(Sink::Background { .. }) => Ok(()),
-        };
-        match &self.sink {
-            Some(Sink::Background { .. }) => {
-                self.batch.ticks[self.batch.len].1 = m;
-                self.batch.len += 1;
-            }
-            _ => self.msgs = m,
+        // The next free slot of the batch (the inline sink's only one).
+        let slot = &mut self.batch.ticks[self.batch.len];
+        slot.fill(tick, ns, &self.frames, &mut self.layout);
+        match self.sink.as_mut() {
+            None => return Err(RecordError::Closed),
+            Some(Sink::Inline(writer)) => writer.write_tick(slot)?,
+            Some(Sink::Background { .. }) => self.batch.len += 1,
         }
-        written?;
         self.submit(false)?;
         self.ticks += 1;
         Ok(())
     }
 
-    /// Every per-tick message of `m` at this tick.
-    fn fill(&mut self, m: &mut Messages, tick: &TickFrame, stamp: Timestamp) {
-        let rec = tick.record;
-        self.fill_tf(&mut m.tf, tick, stamp);
-        let m = bounded_solve(m, rec);
-        m.joint_states.timestamp = Some(stamp);
-        for ((j, &q), &v) in m
-            .joint_states
-            .joints
-            .iter_mut()
-            .zip(tick.q)
-            .zip(tick.qdot_measured)
-        {
-            j.position = Some(q);
-            j.velocity = Some(v);
-        }
-        fill_command(&mut m.command, tick, stamp);
-        fill_tasks(&mut m.tasks, stamp, &rec.tasks);
-        fill_distances(&mut m.distances, rec, &self.obstacle_names, stamp);
-        fill_priority(&mut m.priority, rec, stamp);
-        let desired = &mut m.desired.entities[0];
-        desired.spheres[0] = self.last_desired;
-        place_desired(desired, stamp, &rec.tasks);
-        self.last_desired = desired.spheres[0];
-    }
-
     /// Once the batch holds [`BATCH_TICKS`] ticks (or when `flush`), queues it for the writer
-    /// thread, waiting while the queue is full (the inline sink has written its tick already).
-    /// A write error of the thread is returned by a later tick.
+    /// thread, waiting while the queue is full or, once [`POOL_BATCHES`] exist, until the
+    /// thread gives one back (the inline sink has written its tick already). A write error of
+    /// the thread is returned by a later tick.
     fn submit(&mut self, flush: bool) -> Result<(), RecordError> {
         match self.sink.as_mut() {
             None => return Err(RecordError::Closed),
             Some(Sink::Inline(_)) => return Ok(()),
             Some(Sink::Background {
-                full, free, failed, ..
+                full,
+                free,
+                batches,
+                failed,
+                ..
             }) => {
                 if !failed.load(Ordering::Acquire) {
                     let len = self.batch.len;
                     if len == 0 || (!flush && len < BATCH_TICKS) {
                         return Ok(());
                     }
-                    let mut next = free.try_recv().unwrap_or_else(|_| Batch::new(&self.msgs));
-                    next.len = 0;
-                    let batch = std::mem::replace(&mut self.batch, next);
-                    if full.send(batch).is_ok() {
-                        return Ok(());
+                    // After the last batch (`flush`) no tick comes: an empty one stands in.
+                    let next = if flush {
+                        Ok(Batch::new(0))
+                    } else {
+                        free.try_recv().or_else(|_| {
+                            if *batches < POOL_BATCHES {
+                                *batches += 1;
+                                Ok(Batch::new(BATCH_TICKS))
+                            } else {
+                                free.recv()
+                            }
+                        })
+                    };
+                    if let Ok(mut next) = next {
+                        next.len = 0;
+                        let batch = std::mem::replace(&mut self.batch, next);
+                        if full.send(batch).is_ok() {
+                            return Ok(());
+                        }
                     }
                 }
             }
@@ -1111,36 +1086,99 @@ impl Recorder {
     }
 }
 
+impl Writer {
+    /// Builds the messages of the tick `d` and writes them (taking the layout it carries).
+    fn write_tick(&mut self, d: &mut TickData) -> Result<(), RecordError> {
+        if let Some(layout) = d.layout.take() {
+            self.layout = *layout;
+        }
+        self.fill(d, timestamp(d.ns));
+        self.out.write_tick(&self.channels, d.ns, &self.msgs)
+    }
+
+    /// Every per-tick message at the tick `d`.
+    fn fill(&mut self, d: &TickData, stamp: Timestamp) {
+        let layout = &self.layout;
+        let m = &mut self.msgs;
+        fill_tf(&mut m.tf, d, self.root_is_world, &self.branches, stamp);
+        let m = bounded_solve(m, d);
+        m.joint_states.timestamp = Some(stamp);
+        for ((j, &q), &v) in m
+            .joint_states
+            .joints
+            .iter_mut()
+            .zip(&d.q)
+            .zip(&d.qdot_measured)
+        {
+            j.position = Some(q);
+            j.velocity = Some(v);
+        }
+        fill_command(&mut m.command, d, stamp);
+        fill_tasks(&mut m.tasks, stamp, d, layout);
+        fill_distances(&mut m.distances, d, layout, &self.obstacle_names, stamp);
+        fill_priority(&mut m.priority, d, layout, stamp);
+        // The sphere of the last tick with a desired point stays when this one has none.
+        place_desired(&mut m.desired.entities[0], stamp, d, layout);
+    }
+}
+
+/// `/tf` at the tick `d` in `tf` (the layout of [`tf_layout`]).
+fn fill_tf(
+    tf: &mut FrameTransforms,
+    d: &TickData,
+    root_is_world: bool,
+    branch_poses: &[Isometry3<f64>],
+    stamp: Timestamp,
+) {
+    let skip = usize::from(root_is_world);
+    let transforms = &mut tf.transforms;
+    let (links, rest) = transforms.split_at_mut(d.frames.len() - skip);
+    let (branches, obstacles) = rest.split_at_mut(branch_poses.len());
+    let mut parent_world = Isometry3::identity();
+    for (i, world) in d.frames.iter().enumerate() {
+        if i >= skip {
+            set_transform(&mut links[i - skip], stamp, &(parent_world.inv_mul(world)));
+        }
+        parent_world = *world;
+    }
+    for (tf, pose) in branches.iter_mut().zip(branch_poses) {
+        set_transform(tf, stamp, pose);
+    }
+    for (tf, pose) in obstacles.iter_mut().zip(&d.obstacles) {
+        set_transform(tf, stamp, pose);
+    }
+}
+
 /// `/command` of one tick: commanded, solver and applied rates, the velocity scale and the
 /// position-limited joints.
-fn fill_command(c: &mut JointCommand, tick: &TickFrame, stamp: Timestamp) {
-    let rec = tick.record;
+fn fill_command(c: &mut JointCommand, d: &TickData, stamp: Timestamp) {
     c.timestamp = Some(stamp);
     c.commanded.clear();
-    c.commanded.extend(rec.qdot_cmd.iter());
+    c.commanded.extend_from_slice(&d.qdot_cmd);
     c.solver.clear();
-    c.solver.extend(rec.qdot_solver.iter());
+    c.solver.extend_from_slice(&d.qdot_solver);
     c.applied.clear();
-    c.applied.extend_from_slice(tick.qdot_applied);
-    c.velocity_scale = rec.velocity_scale;
+    c.applied.extend_from_slice(&d.qdot_applied);
+    c.velocity_scale = d.velocity_scale;
     c.position_limited.clear();
-    c.position_limited.extend_from_slice(&rec.position_limited);
+    c.position_limited.extend_from_slice(&d.position_limited);
 }
 
 /// `/control/distances` of one tick: each watched point against its nearest obstacle.
 fn fill_distances(
-    d: &mut ControlDistances,
-    rec: &control::TickRecord,
+    dist: &mut ControlDistances,
+    d: &TickData,
+    layout: &Layout,
     obstacle_names: &[String],
     stamp: Timestamp,
 ) {
-    d.timestamp = Some(stamp);
-    d.points
-        .resize_with(rec.points.len(), ControlPoint::default);
+    dist.timestamp = Some(stamp);
+    dist.points
+        .resize_with(d.points.len(), ControlPoint::default);
     let mut min_distance: Option<f64> = None;
-    for (dst, src) in d.points.iter_mut().zip(&rec.points) {
-        if dst.name != src.name {
-            dst.name.clone_from(&src.name);
+    for ((dst, src), name) in dist.points.iter_mut().zip(&d.points).zip(&layout.points) {
+        if dst.name != *name {
+            dst.name.clone_from(name);
         }
         dst.position = Some(src.position.into());
         dst.distance = finite(src.distance);
@@ -1159,46 +1197,41 @@ fn fill_distances(
         dst.closest = Some(closest.into());
         set_str(&mut dst.region, messages::region_name(src.region));
     }
-    d.min_distance = min_distance;
+    dist.min_distance = min_distance;
 }
 
 /// `/control/priority` of one tick: the stack order, F and each task's state.
-fn fill_priority(p: &mut ControlPriority, rec: &control::TickRecord, stamp: Timestamp) {
+fn fill_priority(p: &mut ControlPriority, d: &TickData, layout: &Layout, stamp: Timestamp) {
     p.timestamp = Some(stamp);
-    set_strings(&mut p.order, rec.order_names());
+    let order_names = || d.order.iter().map(|&i| layout.tasks[i].name.as_str());
+    set_strings(&mut p.order, order_names());
     p.order_text.clear();
-    for (k, name) in rec.order_names().enumerate() {
+    for (k, name) in order_names().enumerate() {
         if k > 0 {
             p.order_text.push_str(" > ");
         }
         p.order_text.push_str(name);
     }
-    p.order_changed = rec.order_changed;
-    p.stack.resize_with(rec.order.len(), StackEntry::default);
-    for (dst, &i) in p.stack.iter_mut().zip(&rec.order) {
-        let task = &rec.tasks[i];
-        if dst.name != task.name {
-            dst.name.clone_from(&task.name);
+    p.order_changed = d.order_changed;
+    p.stack.resize_with(d.order.len(), StackEntry::default);
+    for (dst, &i) in p.stack.iter_mut().zip(&d.order) {
+        let (task, name) = (&d.tasks[i], &layout.tasks[i].name);
+        if dst.name != *name {
+            dst.name.clone_from(name);
         }
         set_str(&mut dst.state, messages::state_name(task.state));
         dst.dims = task.dims as u32;
     }
-    match rec.f() {
-        Some(f) => {
-            p.f.resize_with(f.nrows(), MatrixRow::default);
-            for (row, dst) in f.row_iter().zip(p.f.iter_mut()) {
-                dst.values.clear();
-                dst.values.extend(row.iter());
-            }
-        }
-        None => p.f.clear(),
+    p.f.resize_with(d.f_rows, MatrixRow::default);
+    for (r, dst) in p.f.iter_mut().enumerate() {
+        dst.values.clear();
+        dst.values.extend(d.f_row(r));
     }
     set_strings(
         &mut p.row_tasks,
-        rec.order.iter().flat_map(|&i| {
-            let task = &rec.tasks[i];
-            std::iter::repeat_n(task.name.as_str(), task.dims)
-        }),
+        d.order
+            .iter()
+            .flat_map(|&i| std::iter::repeat_n(layout.tasks[i].name.as_str(), d.tasks[i].dims)),
     );
 }
 
@@ -1211,20 +1244,21 @@ impl TickSink for Recorder {
 }
 
 /// `/control/tasks` from the tick's task records.
-fn fill_tasks(tasks: &mut ControlTasks, stamp: Timestamp, records: &[control::TaskRecord]) {
+fn fill_tasks(tasks: &mut ControlTasks, stamp: Timestamp, d: &TickData, layout: &Layout) {
     tasks.timestamp = Some(stamp);
-    tasks.tasks.resize_with(records.len(), Task::default);
-    for (dst, src) in tasks.tasks.iter_mut().zip(records) {
-        if dst.name != src.name {
-            dst.name.clone_from(&src.name);
+    tasks.tasks.resize_with(d.tasks.len(), Task::default);
+    for ((dst, src), names) in tasks.tasks.iter_mut().zip(&d.tasks).zip(&layout.tasks) {
+        if dst.name != names.name {
+            dst.name.clone_from(&names.name);
         }
-        set_str(&mut dst.kind, src.kind);
-        set_str(&mut dst.unit, src.unit);
-        dst.signals.resize_with(src.signals.len(), Signal::default);
-        for (d, s) in dst.signals.iter_mut().zip(&src.signals) {
-            set_str(&mut d.name, s.name);
-            d.values.clear();
-            d.values.extend_from_slice(&s.values);
+        set_str(&mut dst.kind, names.kind);
+        set_str(&mut dst.unit, names.unit);
+        dst.signals
+            .resize_with(names.signals.len(), Signal::default);
+        for (dst, s) in dst.signals.iter_mut().zip(&names.signals) {
+            set_str(&mut dst.name, s.name);
+            dst.values.clear();
+            dst.values.extend_from_slice(s.values(&d.signals));
         }
         dst.dims = src.dims as u32;
         dst.in_stack = src.in_stack;
@@ -1237,10 +1271,15 @@ fn fill_tasks(tasks: &mut ControlTasks, stamp: Timestamp, records: &[control::Ta
     }
 }
 
-/// A sphere on `/scene/desired` at every task's desired point (its 3-vector signal `desired`).
-fn place_desired(desired: &mut SceneEntity, stamp: Timestamp, records: &[control::TaskRecord]) {
+/// A sphere on `/scene/desired` at every task's desired point (its 3-vector signal `desired`);
+/// with none, the first sphere stays where it was.
+fn place_desired(desired: &mut SceneEntity, stamp: Timestamp, d: &TickData, layout: &Layout) {
     desired.timestamp = Some(stamp);
-    let points = records.iter().filter_map(|t| match t.signal("desired") {
+    let signal = |t: &tick::TaskLayout| {
+        let s = t.signals.iter().find(|s| s.name == "desired")?;
+        Some(s.values(&d.signals))
+    };
+    let points = layout.tasks.iter().filter_map(|t| match signal(t) {
         Some(&[x, y, z]) => Some(Isometry3::translation(x, y, z)),
         _ => None,
     });

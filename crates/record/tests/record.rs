@@ -20,6 +20,7 @@ use record::{
 };
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 const DT: f64 = 0.005;
 const TICKS: usize = 120;
@@ -811,6 +812,67 @@ fn a_desired_point_that_comes_and_goes_gives_the_same_bytes_on_both_threads() {
         without.count(),
         TICKS / 2,
         "half the ticks have no desired point"
+    );
+}
+
+/// The tasks' and points' names, kinds, units and signals are sent to the writer thread only
+/// when they change: renamed tasks and signals, a unit of the same text at another address, a
+/// point that comes and goes give the same bytes on both threads, and every tick's messages
+/// carry that tick's names.
+#[test]
+fn names_that_change_from_tick_to_tick_are_logged_as_each_tick_has_them() {
+    static UNIT: OnceLock<&'static str> = OnceLock::new();
+    let run = assert_both_threads_write_the_same("layout", |k, record| {
+        if (k / 7) % 2 == 1 {
+            record.tasks[0].name = format!("renamed_{}", k / 7);
+            record.tasks[1].signals[0].name = "renamed";
+        }
+        if (k / 11) % 3 == 1 {
+            record.points.pop();
+        }
+        if (k / 13) % 2 == 1 {
+            let unit = *UNIT.get_or_init(|| String::from("m").leak());
+            record.tasks[0].unit = unit;
+        }
+    });
+    let path = out_path("layout-a");
+    let all = read_all(&path);
+    let tasks = by_topic(&all, "/control/tasks");
+    let dist = by_topic(&all, "/control/distances");
+    let prio = by_topic(&all, "/control/priority");
+    let mut renamed = 0;
+    for (k, rec) in run.records.iter().enumerate() {
+        let logged = tasks[k].1.msgs("tasks");
+        assert_eq!(logged.len(), rec.tasks.len());
+        for (m, t) in logged.iter().zip(&rec.tasks) {
+            assert_eq!(m.string("name"), t.name, "tick {k}");
+            assert_eq!(m.string("unit"), t.unit);
+            let names: Vec<String> = m.msgs("signals").iter().map(|s| s.string("name")).collect();
+            let want: Vec<&str> = t.signals.iter().map(|s| s.name).collect();
+            assert_eq!(names, want, "tick {k}");
+        }
+        renamed += usize::from(rec.tasks[0].name.starts_with("renamed"));
+        let points: Vec<String> = dist[k]
+            .1
+            .msgs("points")
+            .iter()
+            .map(|p| p.string("name"))
+            .collect();
+        let want: Vec<&str> = rec.points.iter().map(|p| p.name.as_str()).collect();
+        assert_eq!(points, want, "tick {k}");
+        let order: Vec<String> = rec.order_names().map(str::to_string).collect();
+        assert_eq!(prio[k].1.strings("order"), order, "tick {k}");
+        let stack: Vec<String> = prio[k]
+            .1
+            .msgs("stack")
+            .iter()
+            .map(|e| e.string("name"))
+            .collect();
+        assert_eq!(stack, order, "tick {k}");
+    }
+    assert!(
+        renamed > 0 && renamed < TICKS,
+        "{renamed} of {TICKS} ticks renamed"
     );
 }
 

@@ -1,8 +1,10 @@
 //! The recorder does not allocate per tick once warm: its messages and batches are reused.
-//! What remains is the `mcap` writer's, per chunk (about 1 MiB of messages, ~350 ticks here):
-//! its per-channel message indexes grow by doubling, about 90 allocations per chunk.
-//! Its own binary: the counting allocator is global. The recorder writes inline here
-//! (`background: false`), so this thread's count is the whole recorder's.
+//! Inline (`background: false`) this thread's count is the whole recorder's, and what remains
+//! is the `mcap` writer's, per chunk (about 1 MiB of messages, ~350 ticks here): its
+//! per-channel message indexes grow by doubling, about 90 allocations per chunk. With the
+//! writer thread, the caller's thread only copies each tick's numbers into the batches' slots:
+//! it allocates when a slot is first filled, never again.
+//! Its own binary: the counting allocator is global (it counts the calling thread's only).
 
 use alloc_count::allocations_in;
 use control::ObstacleShape;
@@ -12,6 +14,7 @@ use kinematics::Chain;
 use nalgebra::{Isometry3, Vector3};
 use record::{ObstacleGeometry, RecordOptions, Recorder, RecordingSetup, TickFrame};
 use std::path::Path;
+use std::sync::Mutex;
 
 #[global_allocator]
 static GLOBAL: alloc_count::Counting = alloc_count::Counting;
@@ -20,8 +23,12 @@ use fixtures::Q0;
 const DT: f64 = 0.001;
 const TICKS: usize = 3000;
 
-#[test]
-fn log_tick_allocates_per_chunk_not_per_tick() {
+/// Ticks whose `log_tick` allocated after the first ten, and their allocations, recording
+/// `TICKS` ticks inline or on the writer thread; the chunks written.
+fn allocations_of_a_run(background: bool) -> (usize, usize, u32) {
+    // The count is global: one run at a time.
+    static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let urdf_path = fixtures::lwr4_path();
     let urdf_text = std::fs::read_to_string(urdf_path).unwrap();
     let robot = kinematics::parse_urdf(&urdf_text).unwrap();
@@ -57,9 +64,10 @@ fn log_tick_allocates_per_chunk_not_per_tick() {
         metadata: &[],
         start_offset_ns: 1_767_225_600_000_000_000,
     };
-    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("record-alloc.mcap");
+    let out =
+        Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("record-alloc-{background}.mcap"));
     let options = RecordOptions {
-        background: false,
+        background,
         ..Default::default()
     };
     let mut recorder = Recorder::create_with(&out, &setup, &options).unwrap();
@@ -95,15 +103,29 @@ fn log_tick_allocates_per_chunk_not_per_tick() {
         }
     }
     let stats = recorder.finish().unwrap();
-    assert!(
-        stats.chunks >= 3,
-        "{} chunks: the run is too short",
-        stats.chunks
-    );
+    (allocating_ticks, allocations, stats.chunks)
+}
+
+#[test]
+fn log_tick_allocates_per_chunk_not_per_tick() {
+    let (allocating_ticks, allocations, chunks) = allocations_of_a_run(false);
+    assert!(chunks >= 3, "{chunks} chunks: the run is too short");
     // One allocation per tick would be 2990; the bound is per chunk.
     assert!(
-        allocations <= 128 * stats.chunks as usize && allocating_ticks < TICKS / 10,
-        "{allocating_ticks} of {TICKS} ticks allocated ({allocations} allocations), {} chunks",
-        stats.chunks
+        allocations <= 128 * chunks as usize && allocating_ticks < TICKS / 10,
+        "{allocating_ticks} of {TICKS} ticks allocated ({allocations} allocations), {chunks} chunks"
+    );
+}
+
+/// On the writer thread: at most 10 batches of 16 ticks exist, each slot allocates its storage
+/// (14 vectors) when first filled, whenever the writer thread lags enough for a new batch to
+/// be made; nothing else allocates on the caller's thread.
+#[test]
+fn log_tick_on_the_writer_thread_allocates_only_for_new_slots() {
+    let (allocating_ticks, allocations, _) = allocations_of_a_run(true);
+    let slots = 10 * 16;
+    assert!(
+        allocating_ticks <= slots && allocations <= 16 * slots,
+        "{allocating_ticks} of {TICKS} ticks allocated ({allocations} allocations)"
     );
 }
