@@ -63,6 +63,21 @@ impl StageSync {
         }
     }
 
+    /// Puts the sync in the state [`Self::new`] builds for `num_workers`, keeping the cursors'
+    /// buffer: a step's sync without the allocation of its cache-line aligned cursors.
+    pub(super) fn reset(&mut self, num_workers: usize) {
+        self.num_workers = num_workers;
+        *self.published.get_mut() = 0;
+        *self.advance_ticket.get_mut() = 0;
+        *self.completed.get_mut() = 0;
+        self.cursors.truncate(num_workers);
+        for cursor in &mut self.cursors {
+            *cursor.0.get_mut() = 0;
+        }
+        self.cursors
+            .resize_with(num_workers, || PaddedCursor(AtomicCursor::new(0)));
+    }
+
     /// Records `count` executed units of `stage` (total `stage_work`, identical across workers).
     /// The completion crossing the total advances the stage right here, so [`Self::sync`] waiters
     /// only *read* `published` — no RMWs while spinning. Sound unconditionally: an incomplete
@@ -182,5 +197,50 @@ impl StageSync {
         }
 
         None
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::StageSync;
+    use crate::alloc_prelude::*;
+    use core::sync::atomic::Ordering;
+
+    /// What a sync's state is, for comparing a reset one with a new one.
+    fn state(sync: &StageSync) -> (usize, usize, usize, usize, Vec<u64>) {
+        (
+            sync.num_workers,
+            sync.published.load(Ordering::Relaxed),
+            sync.advance_ticket.load(Ordering::Relaxed),
+            sync.completed.load(Ordering::Relaxed),
+            sync.cursors
+                .iter()
+                .map(|c| c.0.load(Ordering::Relaxed) as u64)
+                .collect(),
+        )
+    }
+
+    /// A used sync, reset for as many, fewer or more workers, is in the state `new` builds, and
+    /// runs its stages as a new one does.
+    #[test]
+    fn reset_sync_is_a_new_one() {
+        let mut sync = StageSync::new(3);
+        for num_workers in [3, 1, 4, 2] {
+            // Use it: claims, the completions that advance a stage, claims in the next one.
+            let range = 0..10;
+            while sync.claim(0, &range, 3, 0).is_some() {}
+            sync.complete(0, 10, 10);
+            assert_eq!(sync.sync(0, 10), 1);
+            assert!(sync.claim(1, &(0..5), 2, 0).is_some());
+            assert_ne!(state(&sync), state(&StageSync::new(sync.num_workers)));
+
+            sync.reset(num_workers);
+            assert_eq!(state(&sync), state(&StageSync::new(num_workers)));
+            let mut claimed = 0;
+            while let Some(r) = sync.claim(0, &(0..7), 2, num_workers - 1) {
+                claimed += r.len();
+            }
+            assert_eq!(claimed, 7);
+        }
     }
 }
