@@ -458,13 +458,19 @@ impl Out {
 
     /// Encodes and writes one tick's messages, in the order of the per-tick topics.
     fn write_tick(&mut self, ch: &Channels, ns: u64, m: &Messages) -> Result<(), RecordError> {
-        // `/tf` by hand, the same bytes as prost's (`wire`).
+        // `/tf` and the control topics by hand, the same bytes as prost's (`wire`).
         self.log_encoded(ch.tf, ns, |buf| wire::encode_frame_transforms(&m.tf, buf))?;
         self.log(ch.joint_states, &m.joint_states, ns)?;
         self.log(ch.command, &m.command, ns)?;
-        self.log(ch.tasks, &m.tasks, ns)?;
-        self.log(ch.distances, &m.distances, ns)?;
-        self.log(ch.priority, &m.priority, ns)?;
+        self.log_encoded(ch.tasks, ns, |buf| {
+            wire::encode_control_tasks(&m.tasks, buf)
+        })?;
+        self.log_encoded(ch.distances, ns, |buf| {
+            wire::encode_control_distances(&m.distances, buf)
+        })?;
+        self.log_encoded(ch.priority, ns, |buf| {
+            wire::encode_control_priority(&m.priority, buf)
+        })?;
         self.log(ch.desired, &m.desired, ns)
     }
 
