@@ -483,6 +483,56 @@ impl MassMatrixLu {
     }
 }
 
+/// The vectors of [`Multibody`]'s energy guard on the implicit Coriolis term (the
+/// generalized forces, their position part, the velocities, forces and accelerations in the
+/// factorization's order, and two products with the mass matrix), kept from step to step so
+/// that a guarded step allocates nothing.
+#[derive(Clone, Debug)]
+struct EnergyGuardWorkspace {
+    gen_forces: DVector,
+    pos_forces: DVector,
+    v: DVector,
+    f: DVector,
+    f_pos: DVector,
+    a: DVector,
+    m_a: DVector,
+    m_v: DVector,
+}
+
+impl Default for EnergyGuardWorkspace {
+    fn default() -> Self {
+        let empty = || DVector::zeros(0);
+        Self {
+            gen_forces: empty(),
+            pos_forces: empty(),
+            v: empty(),
+            f: empty(),
+            f_pos: empty(),
+            a: empty(),
+            m_a: empty(),
+            m_v: empty(),
+        }
+    }
+}
+
+/// `dst ← src`, reallocating `dst` only if its length differs.
+fn copy_into(dst: &mut DVector, src: &DVector) {
+    if dst.nrows() == src.nrows() {
+        dst.copy_from(src);
+    } else {
+        *dst = src.clone();
+    }
+}
+
+/// `v ← 0` of length `n`, reallocating `v` only if its length differs.
+fn zero_into(v: &mut DVector, n: usize) {
+    if v.nrows() == n {
+        v.as_mut_slice().fill(0.0);
+    } else {
+        *v = DVector::zeros(n);
+    }
+}
+
 /// A holonomic coupling between two generalized coordinates of a single
 /// [`Multibody`], `q2 = coeff · q1 + offset`, enforced as a velocity-level
 /// equality constraint. This is how MuJoCo's `<equality><joint>` (a polynomial
@@ -595,6 +645,9 @@ pub struct Multibody {
     /// [`Multibody::forward_kinematics_if_changed`].
     #[cfg_attr(feature = "serde-serialize", serde(skip))]
     fk_inputs: Vec<ForwardKinematicsInput>,
+    /// The energy guard's vectors: see [`EnergyGuardWorkspace`].
+    #[cfg_attr(feature = "serde-serialize", serde(skip))]
+    energy_guard: EnergyGuardWorkspace,
 }
 impl Default for Multibody {
     fn default() -> Self {
@@ -632,6 +685,7 @@ impl Multibody {
             self_contacts_enabled,
             couplings: Vec::new(),
             fk_inputs: Vec::new(),
+            energy_guard: EnergyGuardWorkspace::default(),
             // solver_workspace: Some(SolverWorkspace::new()),
         }
     }
@@ -1001,11 +1055,10 @@ impl Multibody {
         let check_implicit_coriolis_divergence = dt * self.velocities.amax() >= 1.0e-3;
         // Generalized forces that derive from positions or external inputs
         // (gravity, user forces, spring position terms).
-        let mut pos_forces = DVector::zeros(if check_implicit_coriolis_divergence {
-            self.ndofs
-        } else {
-            0
-        });
+        // (Kept from step to step; zeroed here, and only read, when the check runs.)
+        if check_implicit_coriolis_divergence {
+            zero_into(&mut self.energy_guard.pos_forces, self.ndofs);
+        }
 
         // Eqn 42 to 45
         for i in 0..self.links.len() {
@@ -1072,7 +1125,7 @@ impl Multibody {
             if check_implicit_coriolis_divergence {
                 let applied_forces = Force::new(rb.forces.force, rb.forces.torque);
                 add_tr_product_column(
-                    &mut pos_forces,
+                    &mut self.energy_guard.pos_forces,
                     active,
                     &self.body_jacobians[i],
                     applied_forces.as_vector(),
@@ -1098,7 +1151,7 @@ impl Multibody {
                         let spring_pos_force = -k * (q - rest);
                         self.accelerations[idx] += spring_pos_force - k * dt * self.velocities[idx];
                         if check_implicit_coriolis_divergence {
-                            pos_forces[idx] += spring_pos_force;
+                            self.energy_guard.pos_forces[idx] += spring_pos_force;
                         }
                     }
                     idx += 1;
@@ -1108,11 +1161,9 @@ impl Multibody {
 
         // Snapshot the full generalized forces: the energy guard may need them
         // for a re-solve with the plain mass matrix.
-        let gen_forces = if check_implicit_coriolis_divergence {
-            self.accelerations.clone()
-        } else {
-            DVector::zeros(0)
-        };
+        if check_implicit_coriolis_divergence {
+            copy_into(&mut self.energy_guard.gen_forces, &self.accelerations);
+        }
 
         self.augmented_mass_indices
             .with_rearranged_rows_mut(&mut self.accelerations, |accs| {
@@ -1121,7 +1172,9 @@ impl Multibody {
             });
 
         if check_implicit_coriolis_divergence {
-            self.free_velocity_energy_guard(dt, &gen_forces, &pos_forces);
+            let mut guard = core::mem::take(&mut self.energy_guard);
+            self.free_velocity_energy_guard(dt, &mut guard);
+            self.energy_guard = guard;
         }
     }
 
@@ -1134,49 +1187,56 @@ impl Multibody {
     // (indicating undesired/unrealistic energy injection), we fall back to re-solving
     // the forces effect but using only the mass matrix without the implicit coriolis
     // terms.
-    fn free_velocity_energy_guard(&mut self, dt: Real, gen_forces: &DVector, pos_forces: &DVector) {
+    fn free_velocity_energy_guard(&mut self, dt: Real, w: &mut EnergyGuardWorkspace) {
         let eff_dim = self.augmented_mass_indices.dim_after_removal(self.ndofs);
         if eff_dim == 0 {
             return;
         }
 
         // Move all quantities to the kinematic-reduced ordering of the
-        // factorized matrices (no-op when there is no kinematic dof).
-        let mut v = self.velocities.clone();
-        let mut f = gen_forces.clone();
-        let mut f_pos = pos_forces.clone();
-        self.augmented_mass_indices.rearrange_rows(&mut v, true);
-        self.augmented_mass_indices.rearrange_rows(&mut f, true);
-        self.augmented_mass_indices.rearrange_rows(&mut f_pos, true);
+        // factorized matrices (no-op when there is no kinematic dof). Into the kept vectors,
+        // with the same products as on new ones (`mul_to` is the `gemm` of `*`).
+        copy_into(&mut w.v, &self.velocities);
+        copy_into(&mut w.f, &w.gen_forces);
+        copy_into(&mut w.f_pos, &w.pos_forces);
+        self.augmented_mass_indices.rearrange_rows(&mut w.v, true);
+        self.augmented_mass_indices.rearrange_rows(&mut w.f, true);
+        self.augmented_mass_indices
+            .rearrange_rows(&mut w.f_pos, true);
 
         let m = self.augmented_mass.view((0, 0), (eff_dim, eff_dim));
-        let v = v.rows(0, eff_dim);
-        let f = f.rows(0, eff_dim);
-        let f_pos = f_pos.rows(0, eff_dim);
+        let v = w.v.rows(0, eff_dim);
+        let f = w.f.rows(0, eff_dim);
+        let f_pos = w.f_pos.rows(0, eff_dim);
 
-        let energy_delta_minus_work = |accelerations: &DVector| -> Option<Real> {
-            let mut a = accelerations.clone();
-            self.augmented_mass_indices.rearrange_rows(&mut a, true);
-            let a = a.rows(0, eff_dim).into_owned();
+        let energy_delta_minus_work = {
+            copy_into(&mut w.a, &self.accelerations);
+            self.augmented_mass_indices.rearrange_rows(&mut w.a, true);
+            let a = w.a.rows(0, eff_dim);
             if !a.iter().all(|x| x.is_finite()) {
-                return None;
+                None
+            } else {
+                zero_into(&mut w.m_a, eff_dim);
+                m.mul_to(&a, &mut w.m_a);
+                let m_a = &w.m_a;
+                let energy_delta = dt * v.dot(m_a) + 0.5 * dt * dt * a.dot(m_a);
+                let work = dt * v.dot(&f) + 0.5 * dt * dt * a.dot(&f_pos);
+                // Margin: a small fraction of the current kinetic energy to absorb
+                // discretization error on healthy steps.
+                zero_into(&mut w.m_v, eff_dim);
+                m.mul_to(&v, &mut w.m_v);
+                let kinetic_energy = 0.5 * v.dot(&w.m_v);
+                let energy_margin = 1.0e-2 * kinetic_energy + 1.0e-8;
+                Some(energy_delta - work - energy_margin)
             }
-            let m_a = m * &a;
-            let energy_delta = dt * v.dot(&m_a) + 0.5 * dt * dt * a.dot(&m_a);
-            let work = dt * v.dot(&f) + 0.5 * dt * dt * a.dot(&f_pos);
-            // Margin: a small fraction of the current kinetic energy to absorb
-            // discretization error on healthy steps.
-            let kinetic_energy = 0.5 * v.dot(&(m * v));
-            let energy_margin = 1.0e-2 * kinetic_energy + 1.0e-8;
-            Some(energy_delta - work - energy_margin)
         };
 
-        match energy_delta_minus_work(&self.accelerations) {
+        match energy_delta_minus_work {
             Some(excess) if excess <= 0.0 => (), // Implicit update didn’t introduce too much extra energy.
             _ => {
                 // The implicit solve injected energy (or produced non-finite
                 // values): fall back to the plain mass matrix.
-                self.accelerations.copy_from(gen_forces);
+                self.accelerations.copy_from(&w.gen_forces);
                 self.augmented_mass_indices.with_rearranged_rows_mut(
                     &mut self.accelerations,
                     |accs| {
@@ -2662,6 +2722,106 @@ mod test {
                 .unwrap();
         }
         (world, handles)
+    }
+
+    /// The energy guard on its kept vectors gives upstream's guard bit for bit (upstream's code,
+    /// on new vectors, is the reference below), on both of its branches and on non-finite
+    /// accelerations, and a second guard reuses the vectors.
+    #[cfg(feature = "dim3")]
+    #[test]
+    fn energy_guard_on_kept_vectors_matches_upstream() {
+        use super::{EnergyGuardWorkspace, Multibody};
+        fn upstream_guard(
+            mb: &mut Multibody,
+            dt: Real,
+            gen_forces: &DVector<Real>,
+            pos_forces: &DVector<Real>,
+        ) {
+            let eff_dim = mb.augmented_mass_indices.dim_after_removal(mb.ndofs);
+            let mut v = mb.velocities.clone();
+            let mut f = gen_forces.clone();
+            let mut f_pos = pos_forces.clone();
+            mb.augmented_mass_indices.rearrange_rows(&mut v, true);
+            mb.augmented_mass_indices.rearrange_rows(&mut f, true);
+            mb.augmented_mass_indices.rearrange_rows(&mut f_pos, true);
+            let m = mb.augmented_mass.view((0, 0), (eff_dim, eff_dim));
+            let v = v.rows(0, eff_dim);
+            let f = f.rows(0, eff_dim);
+            let f_pos = f_pos.rows(0, eff_dim);
+            let energy_delta_minus_work = |accelerations: &DVector<Real>| -> Option<Real> {
+                let mut a = accelerations.clone();
+                mb.augmented_mass_indices.rearrange_rows(&mut a, true);
+                let a = a.rows(0, eff_dim).into_owned();
+                if !a.iter().all(|x| x.is_finite()) {
+                    return None;
+                }
+                let m_a = m * &a;
+                let energy_delta = dt * v.dot(&m_a) + 0.5 * dt * dt * a.dot(&m_a);
+                let work = dt * v.dot(&f) + 0.5 * dt * dt * a.dot(&f_pos);
+                let kinetic_energy = 0.5 * v.dot(&(m * v));
+                let energy_margin = 1.0e-2 * kinetic_energy + 1.0e-8;
+                Some(energy_delta - work - energy_margin)
+            };
+            match energy_delta_minus_work(&mb.accelerations) {
+                Some(excess) if excess <= 0.0 => (),
+                _ => {
+                    mb.accelerations.copy_from(gen_forces);
+                    mb.augmented_mass_indices.with_rearranged_rows_mut(
+                        &mut mb.accelerations,
+                        |accs| {
+                            mb.inv_augmented_mass.solve_mut(accs);
+                        },
+                    );
+                    if !mb.accelerations.as_slice().iter().all(|x| x.is_finite()) {
+                        mb.accelerations.as_mut_slice().fill(0.0);
+                    }
+                }
+            }
+        }
+
+        let bits = |m: &[Real]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (mut world, handles) = hanging_chain(None);
+        for _ in 0..30 {
+            world.step();
+        }
+        let dt = world.integration_parameters.dt;
+        let id = *world.multibody_joints.rigid_body_link(handles[3]).unwrap();
+        let bodies = &world.bodies;
+        let mb = world
+            .multibody_joints
+            .get_multibody_mut(id.multibody)
+            .unwrap();
+        mb.update_mass_matrix(dt, bodies);
+        mb.update_acceleration(dt, bodies);
+        assert!(dt * mb.velocities.amax() >= 1.0e-3, "the guard runs");
+        // Forces along the velocities: work done, so that accelerations of no energy pass.
+        let gen_forces = mb.velocities.clone();
+        let pos_forces = DVector::from_fn(mb.ndofs, |r, _| (r as Real * 0.3).cos());
+        let mut w = EnergyGuardWorkspace::default();
+        let mut kept = None;
+        // Accelerations of no energy (within the margin), far past it, and non-finite.
+        let mut fell_back = [false; 3];
+        for (case, scale) in [0.0, 1.0e6, Real::NAN].into_iter().enumerate() {
+            let mut ours = mb.clone();
+            ours.accelerations *= scale;
+            let mut reference = ours.clone();
+            let before = ours.accelerations.clone();
+            w.gen_forces = gen_forces.clone();
+            w.pos_forces = pos_forces.clone();
+            ours.free_velocity_energy_guard(dt, &mut w);
+            upstream_guard(&mut reference, dt, &gen_forces, &pos_forces);
+            assert_eq!(
+                bits(ours.accelerations.as_slice()),
+                bits(reference.accelerations.as_slice())
+            );
+            fell_back[case] = bits(ours.accelerations.as_slice()) != bits(before.as_slice());
+            let pointers = (w.v.as_ptr(), w.a.as_ptr(), w.m_a.as_ptr(), w.m_v.as_ptr());
+            if let Some(kept) = kept {
+                assert_eq!(pointers, kept, "the guard's vectors were reallocated");
+            }
+            kept = Some(pointers);
+        }
+        assert_eq!(fell_back, [false, true, true]);
     }
 
     /// After a step, the start-of-step forward kinematics is skipped; any change of what it
