@@ -186,6 +186,11 @@ impl JointLimit for MotionLimits {
     }
 
     fn constrain(&self, ctx: &LimitContext<'_>, bounds: &mut JointBox) {
+        // Without acceleration and jerk limits the braking bounds and the bands are all
+        // infinite: intersecting with them changes no finite bound.
+        if !self.is_active() {
+            return;
+        }
         self.refine(ctx, bounds);
         for j in 0..self.joints.len() {
             let (band_lo, band_hi) = self.band(ctx, j);
@@ -484,6 +489,46 @@ mod tests {
         };
         let (_, hi) = rate_box(&la, 0.0, 3.0, 0.0);
         assert!(hi <= (10.0_f64 * 1.98).sqrt() + 1e-12, "{hi}");
+    }
+
+    #[test]
+    fn without_acceleration_or_jerk_limits_the_motion_limits_change_no_bound() {
+        // `constrain` returns at once when inactive; the work it skips (the braking and
+        // jerk-aware refinements, the bands) must leave every box as it is.
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut uniform = |lo: f64, hi: f64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..2000 {
+            let l = only(|l| {
+                l.lower = -2.0;
+                l.upper = 2.0;
+                l.velocity = 1.5;
+            });
+            let motion = MotionLimits::new(vec![l], 0.02);
+            assert!(!motion.is_active());
+            let (q, prev, accel) = (uniform(-2.5, 2.5), uniform(-3.0, 3.0), uniform(-50.0, 50.0));
+            let ctx = LimitContext {
+                q: &[q],
+                qdot_previous: &[prev],
+                qddot_previous: &[accel],
+                dt: H,
+            };
+            let mut before = JointBox::new(1);
+            before.lower[0] = uniform(-5.0, 0.0);
+            before.upper[0] = uniform(0.0, 5.0);
+            let mut refined = before.clone();
+            motion.refine(&ctx, &mut refined);
+            assert_eq!(refined, before);
+            let (band_lo, band_hi) = motion.band(&ctx, 0);
+            assert!(band_lo == f64::NEG_INFINITY && band_hi == f64::INFINITY);
+            let mut constrained = before.clone();
+            motion.constrain(&ctx, &mut constrained);
+            assert_eq!(constrained, before);
+        }
     }
 
     #[test]
