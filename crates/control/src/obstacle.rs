@@ -80,6 +80,14 @@ pub trait ObstacleField {
     /// A name for obstacle `index` (logged and printed).
     fn name(&self, index: usize) -> &str;
 
+    /// The parameter `s` in `[0, 1]` of the point `a + s (b - a)` of the segment `a`-`b`
+    /// (world frame) whose signed distance to obstacle `index` is the smallest, when the
+    /// field has it in closed form (for a ball, the projection of its centre onto the segment,
+    /// clamped to it). The default, `None`, lets [`crate::nearest_on_segment`] search for it.
+    fn segment_parameter(&self, _index: usize, _a: &Point3<f64>, _b: &Point3<f64>) -> Option<f64> {
+        None
+    }
+
     /// Closest points between obstacle `index` and the collision geometry of the chain frame
     /// `frame` (its [`kinematics::FrameId::index`]) at the world pose `frame_pose`, if the field
     /// knows that link's geometry and the two are closer than `max_distance` (a bound the

@@ -405,6 +405,21 @@ impl ObstacleField for ObstacleSet {
         &self.specs[index].name
     }
 
+    /// A ball's (or point's) signed distance along the segment is smallest where the segment
+    /// comes nearest its centre `c`: `s = clamp((c - a) . (b - a) / |b - a|^2, 0, 1)` (0 for a
+    /// segment of zero length). Other shapes are searched.
+    fn segment_parameter(&self, index: usize, a: &Point3<f64>, b: &Point3<f64>) -> Option<f64> {
+        self.balls[index]?;
+        let c = vec_to_point(self.shape_world[index].translation);
+        let ab = b - a;
+        let len2 = ab.norm_squared();
+        if len2 == 0.0 {
+            return Some(0.0);
+        }
+        let s = ((c - a).dot(&ab) / len2).clamp(0.0, 1.0);
+        s.is_finite().then_some(s)
+    }
+
     /// A bounding-sphere test first (no query when the spheres are `max_distance` apart), then
     /// parry's shape-shape `contact` with `max_distance` as its prediction: the closest points
     /// when apart, the deepest points and minus the depth when intersecting.
@@ -574,6 +589,85 @@ mod tests {
         s.motion = None;
         assert!(s.validate().unwrap_err().contains("half_extents.y"));
         assert!(validate_obstacles(&[ball([0.0; 3]), ball([1.0; 3])]).is_err());
+    }
+
+    /// The field's closed form for a ball (a point at radius 0), wherever the segment lies:
+    /// never farther than any of 2,001 samples along it, and equal to the golden-section
+    /// search (the default, through a field that hides the closed form) to 1e-9.
+    #[test]
+    fn a_balls_segment_parameter_is_the_segments_nearest_point() {
+        /// The same obstacles without their closed form.
+        struct Searched<'a>(&'a ObstacleSet);
+        impl ObstacleField for Searched<'_> {
+            fn len(&self) -> usize {
+                self.0.len()
+            }
+            fn closest(&self, index: usize, p: &Point3<f64>) -> Proximity {
+                self.0.closest(index, p)
+            }
+            fn name(&self, index: usize) -> &str {
+                self.0.name(index)
+            }
+        }
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uniform = |lo: f64, hi: f64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..300 {
+            let spec = ObstacleSpec {
+                name: "b".into(),
+                shape: ObstacleShape::Ball {
+                    radius: if case % 5 == 0 {
+                        0.0
+                    } else {
+                        uniform(0.01, 0.2)
+                    },
+                },
+                position: [uniform(-0.5, 0.5), uniform(-0.5, 0.5), uniform(-0.5, 0.5)],
+                rpy: [uniform(-3.0, 3.0), uniform(-1.5, 1.5), uniform(-3.0, 3.0)],
+                motion: None,
+            };
+            let set = ObstacleSet::new(&[spec]);
+            let mut point =
+                || Point3::new(uniform(-0.6, 0.6), uniform(-0.6, 0.6), uniform(-0.6, 0.6));
+            let a = point();
+            // Every seventh segment has zero length.
+            let b = if case % 7 == 0 { a } else { point() };
+            let s = set
+                .segment_parameter(0, &a, &b)
+                .expect("a ball has the closed form");
+            assert!((0.0..=1.0).contains(&s), "{s}");
+            let at = |s: f64| a + (b - a) * s;
+            let d = set.closest(0, &at(s)).distance;
+            let sampled = (0..=2000)
+                .map(|k| set.closest(0, &at(k as f64 / 2000.0)).distance)
+                .fold(f64::INFINITY, f64::min);
+            assert!(d <= sampled + 1e-12, "case {case}: {d} > {sampled}");
+            let (s_both, n_both) = control::tasks::nearest_on_segment(&set, &a, &b);
+            assert_eq!((s_both, n_both.distance), (s, d));
+            let (_, searched) = control::tasks::nearest_on_segment(&Searched(&set), &a, &b);
+            assert!(
+                d <= searched.distance + 1e-15,
+                "case {case}: {d} > {}",
+                searched.distance
+            );
+            assert!(
+                searched.distance - d < 1e-9,
+                "case {case}: {d} vs {}",
+                searched.distance
+            );
+        }
+        // Other shapes are searched.
+        let mut cuboid = ball([0.0; 3]);
+        cuboid.shape = ObstacleShape::Cuboid {
+            half_extents: [0.1, 0.2, 0.3],
+        };
+        let set = ObstacleSet::new(&[cuboid]);
+        let (a, b) = (Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0));
+        assert_eq!(set.segment_parameter(0, &a, &b), None);
     }
 
     #[test]

@@ -103,41 +103,19 @@ pub fn nearest_with_repulsion(
     (best, v)
 }
 
-/// The point of the segment `a`-`b` nearest to the obstacles: golden-section search on the
-/// distance to each obstacle (convex along a segment for a convex obstacle), the nearest kept.
-/// Returns the segment parameter s in [0, 1] and the point's nearest obstacle.
+/// The point of the segment `a`-`b` nearest to the obstacles: for each obstacle the segment
+/// parameter of its field's closed form ([`ObstacleField::segment_parameter`]), else a
+/// golden-section search on the distance (convex along a segment for a convex obstacle); the
+/// nearest kept. Returns the segment parameter s in [0, 1] and the point's nearest obstacle.
 pub fn nearest_on_segment(
     obstacles: &dyn ObstacleField,
     a: &Point3<f64>,
     b: &Point3<f64>,
 ) -> (f64, Nearest) {
-    const INV_PHI: f64 = 0.618_033_988_749_894_9;
-    const ITERATIONS: usize = 24;
     let at = |s: f64| a + (b - a) * s;
     let mut best = (0.0, Nearest::NONE);
     for i in 0..obstacles.len() {
-        let dist = |s: f64| obstacles.closest(i, &at(s)).distance;
-        let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
-        let mut x1 = hi - INV_PHI * (hi - lo);
-        let mut x2 = lo + INV_PHI * (hi - lo);
-        let (mut f1, mut f2) = (dist(x1), dist(x2));
-        for _ in 0..ITERATIONS {
-            if f1 < f2 {
-                hi = x2;
-                x2 = x1;
-                f2 = f1;
-                x1 = hi - INV_PHI * (hi - lo);
-                f1 = dist(x1);
-            } else {
-                lo = x1;
-                x1 = x2;
-                f1 = f2;
-                x2 = lo + INV_PHI * (hi - lo);
-                f2 = dist(x2);
-            }
-        }
-        // The ends are candidates too: the minimum of a convex function may sit on one.
-        for s in [0.5 * (lo + hi), 0.0, 1.0] {
+        let mut keep = |s: f64| {
             let prox = obstacles.closest(i, &at(s));
             if prox.distance < best.1.distance {
                 best = (
@@ -149,7 +127,44 @@ pub fn nearest_on_segment(
                     },
                 );
             }
+        };
+        match obstacles.segment_parameter(i, a, b) {
+            Some(s) => keep(s),
+            None => {
+                let (lo, hi) = golden_section(|s| obstacles.closest(i, &at(s)).distance);
+                // The ends are candidates too: the minimum of a convex function may sit on one.
+                for s in [0.5 * (lo + hi), 0.0, 1.0] {
+                    keep(s);
+                }
+            }
         }
     }
     best
+}
+
+/// The bracket `[lo, hi]` of [0, 1] that a golden-section search leaves around the minimum
+/// of `dist`.
+fn golden_section(dist: impl Fn(f64) -> f64) -> (f64, f64) {
+    const INV_PHI: f64 = 0.618_033_988_749_894_9;
+    const ITERATIONS: usize = 24;
+    let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+    let mut x1 = hi - INV_PHI * (hi - lo);
+    let mut x2 = lo + INV_PHI * (hi - lo);
+    let (mut f1, mut f2) = (dist(x1), dist(x2));
+    for _ in 0..ITERATIONS {
+        if f1 < f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - INV_PHI * (hi - lo);
+            f1 = dist(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + INV_PHI * (hi - lo);
+            f2 = dist(x2);
+        }
+    }
+    (lo, hi)
 }
