@@ -1,7 +1,10 @@
-//! The obstacle field and the joint-state reads allocate nothing; a physics step's allocations
-//! are counted and printed: 8 to 9 per step, all inside Rapier (the two LU factorizations of the
-//! multibody mass matrices, `Multibody::update_mass_matrix`, and the staged island solver's
-//! buffers), none in `sim`.
+//! The obstacle field and the joint-state reads allocate nothing, and neither does a warm
+//! physics step of the LWR4 beside a fixed ball (the physics bench's world): the patched Rapier
+//! keeps its mass-matrix factorizations, its solver's buffers and its energy guard's vectors
+//! from step to step (patches/README.md, changes 10 to 12); Rapier's debug builds validate their
+//! islands every step, one allocation. With moving obstacles (kinematic bodies) Rapier allocates
+//! once a step (twice in a debug build) in its own code; those are counted and printed, none is
+//! in `sim`.
 
 use alloc_count::allocations_in as allocations;
 use control::ObstacleField;
@@ -41,6 +44,45 @@ fn obstacles() -> Vec<ObstacleSpec> {
             }),
         })
         .collect()
+}
+
+/// Warm steps of the LWR4 beside a fixed ball (the physics bench's world and command): none
+/// allocates in a release build (`alloc_count` counts every thread, so this runs inside the one
+/// test of this file).
+fn warm_steps_beside_a_fixed_ball_allocate_nothing() {
+    let robot = load_urdf(&fixtures::lwr4_path()).unwrap();
+    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
+    let ball = ObstacleSpec::fixed(
+        "near",
+        ObstacleShape::Ball { radius: 0.04 },
+        fixtures::PHYSICS_BENCH_BALL,
+    );
+    let mut w = PhysicsWorld::new(
+        &robot,
+        &chain,
+        &fixtures::Q0,
+        &[ball],
+        &PhysicsConfig::default(),
+    )
+    .unwrap();
+    let mut u = [0.0; 7];
+    for _ in 0..100 {
+        fixtures::physics_bench_command(w.time(), &mut u);
+        w.step(&u);
+    }
+    let bench = allocations(|| {
+        for _ in 0..1000 {
+            fixtures::physics_bench_command(w.time(), &mut u);
+            w.step(&u);
+        }
+    });
+    // Rapier's debug builds validate its islands every step (`cfg(debug_assertions)`), which
+    // allocates once; its release builds allocate nothing.
+    let per_step = if cfg!(debug_assertions) { 1 } else { 0 };
+    assert!(
+        bench <= 1000 * per_step + 1,
+        "warm physics steps allocated {bench} times in 1,000"
+    );
 }
 
 #[test]
@@ -84,4 +126,6 @@ fn obstacle_field_queries_and_joint_reads_allocate_nothing_and_steps_are_counted
         "Rapier: {} allocations per physics step",
         steps as f64 / 1000.0
     );
+
+    warm_steps_beside_a_fixed_ball_allocate_nothing();
 }
