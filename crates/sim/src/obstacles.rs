@@ -406,17 +406,12 @@ impl ObstacleField for ObstacleSet {
     }
 
     /// A ball's (or point's) signed distance along the segment is smallest where the segment
-    /// comes nearest its centre `c`: `s = clamp((c - a) . (b - a) / |b - a|^2, 0, 1)` (0 for a
-    /// segment of zero length). Other shapes are searched.
+    /// comes nearest its centre ([`control::tasks::segment_parameter_of_point`]). Other shapes
+    /// are searched.
     fn segment_parameter(&self, index: usize, a: &Point3<f64>, b: &Point3<f64>) -> Option<f64> {
         self.balls[index]?;
         let c = vec_to_point(self.shape_world[index].translation);
-        let ab = b - a;
-        let len2 = ab.norm_squared();
-        if len2 == 0.0 {
-            return Some(0.0);
-        }
-        let s = ((c - a).dot(&ab) / len2).clamp(0.0, 1.0);
+        let s = control::tasks::segment_parameter_of_point(a, b, &c);
         s.is_finite().then_some(s)
     }
 

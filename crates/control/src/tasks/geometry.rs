@@ -142,6 +142,18 @@ pub fn nearest_on_segment(
     best
 }
 
+/// The parameter s in [0, 1] of the point of the segment `a`-`b` nearest the point `c`:
+/// `(c - a) . (b - a) / |b - a|^2` clamped to the segment, 0 for a segment of zero length; NaN
+/// only for a non-finite input. A ball's or a point's [`ObstacleField::segment_parameter`].
+pub fn segment_parameter_of_point(a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>) -> f64 {
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    if len2 == 0.0 {
+        return 0.0;
+    }
+    ((c - a).dot(&ab) / len2).clamp(0.0, 1.0)
+}
+
 /// The bracket `[lo, hi]` of [0, 1] that a golden-section search leaves around the minimum
 /// of `dist`.
 fn golden_section(dist: impl Fn(f64) -> f64) -> (f64, f64) {

@@ -14,6 +14,7 @@ pub use collision::{CollisionTask, LinkPoint, LinkSegment, LinkShape, Located, P
 pub use elevation::ElevationTask;
 pub use geometry::{
     Nearest, away_direction, nearest, nearest_on_segment, nearest_to_link, nearest_with_repulsion,
+    segment_parameter_of_point,
 };
 pub use orientation::{OrientationTarget, OrientationTask, PoseTask};
 pub use position::PositionTask;
