@@ -76,6 +76,10 @@ pub struct RecordOptions {
     /// zstd worker threads; 0 compresses on the caller's thread. Part of the output's
     /// determinism: the same value gives the same bytes.
     pub compression_threads: u32,
+    /// zstd's window, a power of two (log2 of its bytes); 0 leaves zstd the level's own
+    /// (512 KiB at level 1). The default, 20 (1 MiB), holds a whole default chunk, which zstd
+    /// then compresses in one buffer, without its slower path for a window that wrapped.
+    pub compression_window_log: u32,
     /// Encode, write and compress on a thread of the recorder's own, so `log_tick` only copies
     /// the tick's numbers (into batches recycled between the two threads). The bytes written
     /// are the same either way.
@@ -88,6 +92,7 @@ impl Default for RecordOptions {
             chunk_size: 1024 * 1024,
             compression_level: 1,
             compression_threads: 0,
+            compression_window_log: 20,
             background: true,
         }
     }
@@ -857,6 +862,7 @@ impl Recorder {
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(options.compression_level)
             .compression_threads(options.compression_threads)
+            .compression_window_log(options.compression_window_log)
             .chunk_size(Some(options.chunk_size))
             .library(format!(
                 "tpm sim {} ({})",

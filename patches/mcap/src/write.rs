@@ -31,6 +31,7 @@ type ReusableZstdEncoder = ();
 #[cfg(feature = "zstd")]
 struct ZstdChunkState {
     compression_threads: u32,
+    window_log: u32,
     reused_encoder: ReusableZstdEncoder,
 }
 
@@ -173,6 +174,8 @@ pub struct WriteOptions {
     compression_level: u32,
     #[cfg(feature = "zstd")]
     compression_threads: u32,
+    #[cfg(feature = "zstd")]
+    compression_window_log: u32,
 }
 
 impl Default for WriteOptions {
@@ -203,6 +206,8 @@ impl Default for WriteOptions {
             compression_level: 0,
             #[cfg(feature = "zstd")]
             compression_threads: num_cpus::get_physical() as u32,
+            #[cfg(feature = "zstd")]
+            compression_window_log: 0,
         }
     }
 }
@@ -371,6 +376,17 @@ impl WriteOptions {
     #[cfg(feature = "zstd")]
     pub fn compression_threads(mut self, compression_threads: u32) -> Self {
         self.compression_threads = compression_threads;
+        self
+    }
+
+    /// Specifies zstd's window as a power of two (`ZSTD_c_windowLog`, 10 to 31; readers accept
+    /// up to 27 by default). A value of zero, the default, leaves zstd the window of the
+    /// compression level (512 KiB at level 1). A window at least as large as the chunk size
+    /// lets zstd keep a whole chunk in one buffer: with a smaller one it wraps around and
+    /// compresses the rest of the chunk through its slower external-dictionary path.
+    #[cfg(feature = "zstd")]
+    pub fn compression_window_log(mut self, window_log: u32) -> Self {
+        self.compression_window_log = window_log;
         self
     }
 
@@ -1188,6 +1204,7 @@ impl<W: Write + Seek> Writer<W> {
                     #[cfg(feature = "zstd")]
                     ZstdChunkState {
                         compression_threads: self.options.compression_threads,
+                        window_log: self.options.compression_window_log,
                         reused_encoder: std::mem::take(&mut self.reusable_zstd_encoder),
                     },
                 ) {
@@ -1821,6 +1838,7 @@ impl<W: Write + Seek> ChunkWriter<W> {
     ) -> McapResult<zraw::Encoder<'static>> {
         let ZstdChunkState {
             compression_threads,
+            window_log,
             reused_encoder,
         } = zstd_state;
         match reused_encoder {
@@ -1838,6 +1856,9 @@ impl<W: Write + Seek> ChunkWriter<W> {
                 // Enable multithreaded encoding on non-WASM targets.
                 #[cfg(not(target_arch = "wasm32"))]
                 enc.set_parameter(zraw::CParameter::NbWorkers(compression_threads))?;
+                if window_log != 0 {
+                    enc.set_parameter(zraw::CParameter::WindowLog(window_log))?;
+                }
                 Ok(enc)
             }
         }
@@ -3181,6 +3202,80 @@ mod tests {
         assert_eq!(messages.len(), written.len());
         for (m, data) in messages.iter().zip(&written) {
             assert_eq!(&m.data[..], &data[..], "message {}", m.sequence);
+        }
+    }
+
+    /// The window a zstd frame's header announces (RFC 8878, 3.1.1.1): from the window
+    /// descriptor, or the content size for a single-segment frame.
+    #[cfg(feature = "zstd")]
+    fn zstd_frame_window(frame: &[u8]) -> u64 {
+        assert_eq!(frame[..4], [0x28, 0xb5, 0x2f, 0xfd], "zstd magic");
+        let descriptor = frame[4];
+        assert_eq!(descriptor & 0x20, 0, "a single-segment frame has no window descriptor");
+        let w = frame[5];
+        let base = 1u64 << (10 + (w >> 3));
+        base + base / 8 * u64::from(w & 7)
+    }
+
+    /// With the window raised to the chunk size every chunk's frame announces it, and the
+    /// chunks still read back (after the first, through the reused encoder, which keeps the
+    /// parameter); by default the frames announce level 1's window, 512 KiB.
+    #[cfg(feature = "zstd")]
+    #[test]
+    fn compression_window_log_sets_every_chunks_window() {
+        for (window_log, window) in [(0, 512 * 1024), (20, 1024 * 1024), (21, 2048 * 1024)] {
+            let mut file = vec![];
+            let mut writer = WriteOptions::new()
+                .compression(Some(Compression::Zstd))
+                .compression_level(1)
+                .compression_threads(0)
+                .compression_window_log(window_log)
+                .chunk_size(Some(1024 * 1024))
+                .create(Cursor::new(&mut file))
+                .expect("failed to construct writer");
+            let channel = Arc::new(crate::Channel {
+                id: 1,
+                topic: "t".into(),
+                message_encoding: "raw".into(),
+                metadata: BTreeMap::new(),
+                schema: None,
+            });
+            let mut state = 0x2545_f491_4f6c_dd1d;
+            let mut written = Vec::new();
+            for i in 0..80u32 {
+                let data = compressible_bytes(&mut state, 40_000);
+                writer
+                    .write(&crate::Message {
+                        channel: channel.clone(),
+                        sequence: i,
+                        log_time: u64::from(i),
+                        publish_time: u64::from(i),
+                        data: Cow::Owned(data.clone()),
+                    })
+                    .expect("failed to write message");
+                written.push(data);
+            }
+            writer.finish().expect("failed to finish");
+            drop(writer);
+
+            let mut chunks = 0;
+            for record in LinearReader::new(&file).expect("failed to construct reader") {
+                if let Record::Chunk { header, data } = record.expect("failed to read a record") {
+                    assert_eq!(zstd_frame_window(&data), window, "window log {window_log}");
+                    let records = zstd::decode_all(&data[..]).unwrap();
+                    assert_eq!(records.len() as u64, header.uncompressed_size);
+                    chunks += 1;
+                }
+            }
+            assert!(chunks >= 2, "expected several chunks, got {chunks}");
+            let messages: Vec<_> = crate::MessageStream::new(&file)
+                .expect("failed to construct message stream")
+                .collect::<McapResult<Vec<_>>>()
+                .expect("failed to read back messages");
+            assert_eq!(messages.len(), written.len());
+            for (m, data) in messages.iter().zip(&written) {
+                assert_eq!(&m.data[..], &data[..], "message {}", m.sequence);
+            }
         }
     }
 
