@@ -495,13 +495,8 @@ mod tests {
     fn without_acceleration_or_jerk_limits_the_motion_limits_change_no_bound() {
         // `constrain` returns at once when inactive; the work it skips (the braking and
         // jerk-aware refinements, the bands) must leave every box as it is.
-        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut uniform = |lo: f64, hi: f64| {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut unit = fixtures::uniform(0x9e37_79b9_7f4a_7c15_u64);
+        let mut uniform = |lo: f64, hi: f64| lo + (hi - lo) * unit();
         for _ in 0..2000 {
             let l = only(|l| {
                 l.lower = -2.0;

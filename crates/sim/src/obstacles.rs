@@ -604,13 +604,8 @@ mod tests {
                 self.0.name(index)
             }
         }
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut uniform = |lo: f64, hi: f64| {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut unit = fixtures::uniform(0x2545_f491_4f6c_dd1d_u64);
+        let mut uniform = |lo: f64, hi: f64| lo + (hi - lo) * unit();
         for case in 0..300 {
             let spec = ObstacleSpec {
                 name: "b".into(),
