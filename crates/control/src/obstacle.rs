@@ -83,7 +83,8 @@ pub trait ObstacleField {
     /// The parameter `s` in `[0, 1]` of the point `a + s (b - a)` of the segment `a`-`b`
     /// (world frame) whose signed distance to obstacle `index` is the smallest, when the
     /// field has it in closed form (for a ball, the projection of its centre onto the segment,
-    /// clamped to it). The default, `None`, lets [`crate::tasks::nearest_on_segment`] search for it.
+    /// clamped to it). The default, `None`, lets [`crate::tasks::nearest_on_segment`] search for it;
+    /// so does an answer outside `[0, 1]` or NaN (a non-finite input).
     fn segment_parameter(&self, _index: usize, _a: &Point3<f64>, _b: &Point3<f64>) -> Option<f64> {
         None
     }

@@ -411,8 +411,7 @@ impl ObstacleField for ObstacleSet {
     fn segment_parameter(&self, index: usize, a: &Point3<f64>, b: &Point3<f64>) -> Option<f64> {
         self.balls[index]?;
         let c = vec_to_point(self.shape_world[index].translation);
-        let s = control::tasks::segment_parameter_of_point(a, b, &c);
-        s.is_finite().then_some(s)
+        Some(control::tasks::segment_parameter_of_point(a, b, &c))
     }
 
     /// A bounding-sphere test first (no query when the spheres are `max_distance` apart), then

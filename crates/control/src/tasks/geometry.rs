@@ -129,8 +129,8 @@ pub fn nearest_on_segment(
             }
         };
         match obstacles.segment_parameter(i, a, b) {
-            Some(s) => keep(s),
-            None => {
+            Some(s) if (0.0..=1.0).contains(&s) => keep(s),
+            _ => {
                 let (lo, hi) = golden_section(|s| obstacles.closest(i, &at(s)).distance);
                 // The ends are candidates too: the minimum of a convex function may sit on one.
                 for s in [0.5 * (lo + hi), 0.0, 1.0] {
