@@ -38,31 +38,43 @@ export CRITERION_HOME="$tree/criterion"
 trap 'git -C "$root" worktree remove --force "$tree/base" >/dev/null 2>&1 || true; rm -rf "$tree"' EXIT
 git worktree add --detach --quiet "$tree/base" "$sha"
 
-# Every bench binary `cargo bench --workspace --no-run` builds (only the bench targets named
-# in BENCHES, if set), as cargo prints them.
-benches() {
-    local dir="$1" log="$2" only=()
+# Builds the benches of the tree $1 into the target $2 (only the bench targets named in
+# BENCHES, if set), cargo's output in $3; stops the script if the build fails.
+build() {
+    local only=()
     for b in ${BENCHES:-}; do only+=(--bench "$b"); done
-    (cd "$dir" && cargo bench --workspace --no-run "${only[@]}" 2>&1) > "$log" \
-        || { tail -n 20 "$log"; exit 1; }
-    grep -o '([^()]*/deps/[^()]*)' "$log" | tr -d '()'
+    (cd "$1" && CARGO_TARGET_DIR="$2" cargo bench --workspace --no-run "${only[@]}") > "$3" 2>&1 \
+        || { tail -n 20 "$3"; exit 1; }
+}
+# The bench binaries a build's output ($1) names.
+binaries() {
+    grep -o '([^()]*/deps/[^()]*)' "$1" | tr -d '()'
 }
 echo "== building $sha's benches into $base_target"
-mapfile -t base_bins < <(CARGO_TARGET_DIR="$base_target" benches "$tree/base" "$tree/base.log")
+build "$tree/base" "$base_target" "$tree/base.log"
 echo "== building this tree's benches into $target"
-mapfile -t head_bins < <(CARGO_TARGET_DIR="$target" benches "$root" "$tree/head.log")
+build "$root" "$target" "$tree/head.log"
+mapfile -t base_bins < <(binaries "$tree/base.log")
+mapfile -t head_bins < <(binaries "$tree/head.log")
 
 # The binary of a build that has benchmark $1, or nothing.
 find_bin() {
     local id="$1"
     shift
     for bin in "$@"; do
-        if "$bin" --bench --list 2>/dev/null | grep -qxF "$id: benchmark"; then
+        # grep reads the whole list (-q would stop early, and pipefail see the lister's SIGPIPE).
+        if "$bin" --bench --list 2>/dev/null | grep -xF "$id: benchmark" > /dev/null; then
             echo "$bin"
             return
         fi
     done
 }
+# Each benchmark's binary in each build, found once.
+declare -A bin_of
+for id in "${ids[@]}"; do
+    bin_of["$sha|$id"]="$(find_bin "$id" "${base_bins[@]}")"
+    bin_of["this|$id"]="$(find_bin "$id" "${head_bins[@]}")"
+done
 
 results="$tree/results"
 : > "$results"
@@ -70,11 +82,7 @@ for round in $(seq 1 "$rounds"); do
     echo "== round $round of $rounds"
     for id in "${ids[@]}"; do
         for side in "$sha" this; do
-            if [ "$side" = this ]; then
-                bin="$(find_bin "$id" "${head_bins[@]}")"
-            else
-                bin="$(find_bin "$id" "${base_bins[@]}")"
-            fi
+            bin="${bin_of["$side|$id"]}"
             if [ -z "$bin" ]; then
                 echo "$id|$side|missing" >> "$results"
                 continue
