@@ -502,9 +502,11 @@ impl Controller {
             sns: SnsSolver::new(n, max_rows, n_tasks)
                 .with_tolerance(SATURATION_RTOL)
                 .with_rest_to_zero(false),
+            // Only its command is blended in; F and the task states are the new order's.
             sns_old: SnsSolver::new(n, max_rows, n_tasks)
                 .with_tolerance(SATURATION_RTOL)
-                .with_rest_to_zero(false),
+                .with_rest_to_zero(false)
+                .with_f(false),
             transition: Transition {
                 from: Vec::with_capacity(n_tasks),
                 since: None,

@@ -105,6 +105,8 @@ pub struct SnsSolver {
     rest_to_zero: bool,
     full: Option<Stack>,
     rtol: f64,
+    /// Whether a solve ends with the factorization of its final stack ([`SnsSolver::with_f`]).
+    f_on: bool,
     /// The levels run on the stack of the unbounded solve ([`SnsSolution::unbounded`]).
     known_full: bool,
     /// The priority solvers, indexed by [`Which`]: the unbounded solve's, whose factorization
@@ -155,6 +157,7 @@ impl SnsSolver {
             rest_to_zero: true,
             full: Some(Stack::new(n, max_rows + n, max_tasks + 1)),
             rtol: RESIDUAL_RTOL,
+            f_on: true,
             known_full: false,
             held: (0..SAT + SAT_SLOTS)
                 .map(|i| Held::new(n, max_rows, max_tasks, i == FAST))
@@ -189,6 +192,15 @@ impl SnsSolver {
     /// unbounded solution), and the solve saves that last, `n`-row level.
     pub fn with_rest_to_zero(mut self, on: bool) -> Self {
         self.rest_to_zero = on;
+        self
+    }
+
+    /// Whether a solve ends with F and the task states of its final stack
+    /// ([`SnsSolver::last_solve`]; default `true`). Off, it stops at the command: for a caller
+    /// that only needs x, the final saturations' factorization (when no held one matches them)
+    /// and F are not computed, and [`SnsSolver::last_solve`] is the unbounded solve's.
+    pub fn with_f(mut self, on: bool) -> Self {
+        self.f_on = on;
         self
     }
 
@@ -276,7 +288,9 @@ impl SnsSolver {
         self.full = Some(full);
         result?;
         // F only for the solve that describes the command.
-        self.held[self.last].solver.finish_f();
+        if self.f_on {
+            self.held[self.last].solver.finish_f();
+        }
         Ok(&self.sol)
     }
 
@@ -380,6 +394,10 @@ impl SnsSolver {
         }
         for k in 0..l {
             self.level(kind, stack, damping, lo, hi, k)?;
+        }
+        if !self.f_on {
+            self.last = FAST;
+            return Ok(());
         }
         // F and the task states do not depend on the targets: a factorization of the final
         // saturations and drops is the final solve.
