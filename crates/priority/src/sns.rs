@@ -124,6 +124,8 @@ pub struct SnsSolver {
     /// A level's targets for `fast`, and the solution of [`SnsSolver::solve_first`].
     rhs: Vec<f64>,
     xs: Vec<f64>,
+    /// The saturated variables of a `targets` call: column offset in A and value.
+    fixed_list: Vec<(usize, f64)>,
 }
 
 impl SnsSolver {
@@ -166,6 +168,7 @@ impl SnsSolver {
             clock: 0,
             rhs: vec![0.0; max_rows + n],
             xs: vec![0.0; n],
+            fixed_list: vec![(0, 0.0); n],
         }
     }
 
@@ -676,16 +679,23 @@ impl SnsSolver {
                 rhs[r].iter_mut().for_each(|v| *v *= s);
             }
         }
+        // Each row's subtractions in the order of `build`'s `fix_variable` calls (j ascending).
+        let mut count = 0;
         for (j, f) in self.fixed.iter().enumerate() {
             if let Some(v) = *f {
-                for i in (0..len).filter(|&i| !self.dropped[i]) {
-                    let r = stack.task_rows(i);
-                    for (bi, aij) in rhs[r.clone()]
-                        .iter_mut()
-                        .zip(&a[j * ld + r.start..j * ld + r.end])
-                    {
-                        *bi -= *aij * v;
+                self.fixed_list[count] = (j * ld, v);
+                count += 1;
+            }
+        }
+        if count > 0 {
+            let fixed = &self.fixed_list[..count];
+            for i in (0..len).filter(|&i| !self.dropped[i]) {
+                for r in stack.task_rows(i) {
+                    let mut bi = rhs[r];
+                    for &(col, v) in fixed {
+                        bi -= a[col + r] * v;
                     }
+                    rhs[r] = bi;
                 }
             }
         }
@@ -1027,6 +1037,51 @@ mod tests {
         assert!(
             kept < one,
             "{kept} factorizations with kept sets, {one} with one"
+        );
+    }
+
+    /// Whole-arm-shaped stacks in tight boxes, as above: without F the command is the same,
+    /// bit for bit (x, scales, saturations), in no more factorizations, and fewer over all.
+    #[test]
+    fn a_solve_without_f_gives_the_same_command_in_fewer_factorizations() {
+        let mut rng = crate::bench_stacks::SplitMix(29);
+        let mut next = move || rng.next_f64();
+        let n = 7;
+        let (mut with, mut without) = (0, 0);
+        for case in 0..300 {
+            let ones = 4 + case % 5;
+            let mut st = Stack::new(n, 4 + ones, 2 + ones);
+            for d in [3, 1].into_iter().chain(std::iter::repeat_n(1, ones)) {
+                let (mut a, mut b) = st.push_rows(d).unwrap();
+                a.iter_mut().for_each(|v| *v = next());
+                b.iter_mut().for_each(|v| *v = 0.5 * next());
+            }
+            let from: Vec<f64> = (0..n).map(|_| 0.2 * next()).collect();
+            let lo: Vec<f64> = from.iter().map(|f| f - 0.1 - 0.1 * next()).collect();
+            let hi: Vec<f64> = from.iter().map(|f| f + 0.1 + 0.1 * next()).collect();
+            let mut a = SnsSolver::new(n, st.rows(), st.len());
+            let mut b = SnsSolver::new(n, st.rows(), st.len()).with_f(false);
+            let damping = Damping::default();
+            let ra = a
+                .solve_from(SolverKind::Tpm, &st, &damping, &lo, &hi, Some(&from))
+                .unwrap()
+                .clone();
+            let rb = b
+                .solve_from(SolverKind::Tpm, &st, &damping, &lo, &hi, Some(&from))
+                .unwrap()
+                .clone();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(ra.x()), bits(rb.x()), "case {case}");
+            assert_eq!(bits(ra.scales()), bits(rb.scales()), "case {case}");
+            assert_eq!(ra.saturated(), rb.saturated(), "case {case}");
+            assert!(a.last_solve().f().is_some(), "case {case}");
+            assert!(rb.solves() <= ra.solves(), "case {case}");
+            with += ra.solves();
+            without += rb.solves();
+        }
+        assert!(
+            without < with,
+            "{without} factorizations without F, {with} with"
         );
     }
 }
