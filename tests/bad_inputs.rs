@@ -894,19 +894,13 @@ fn task_and_path_cases(c: &mut Corpus) {
 
 fn urdf_cases(c: &mut Corpus) {
     let v = "velocity=\"1.9198621771937625\"";
-    c.urdf(
-        "urdf velocity 0",
-        v,
-        "velocity=\"0\"",
-        "velocity=\"0\"",
-        "positive `velocity`",
-    );
+    // velocity="0" is no limit (kinematics: a_zero_velocity_limit_is_no_limit).
     c.urdf(
         "urdf velocity -1",
         v,
         "velocity=\"-1\"",
         "velocity=\"-1\"",
-        "positive `velocity`",
+        "non-negative `velocity`",
     );
     c.urdf(
         "urdf velocity nan",
@@ -941,14 +935,14 @@ fn urdf_cases(c: &mut Corpus) {
         "ixx=\"0.0114129\"",
         "ixx=\"-0.0114129\"",
         "-0.0114129",
-        "positive-definite",
+        "positive semi-definite",
     );
     c.urdf(
         "urdf inertia off-diagonal too large",
         "ixx=\"0.0114129\" ixy=\"0\"",
         "ixx=\"0.0114129\" ixy=\"0.5\"",
         "ixy=\"0.5\"",
-        "positive-definite",
+        "positive semi-definite",
     );
     c.urdf(
         "urdf zero mass on a moving link",

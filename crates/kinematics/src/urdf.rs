@@ -597,15 +597,19 @@ impl Parser<'_, '_> {
             self.number(i, "izz")?,
         ];
         let inertia = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
-        // A massless placeholder link may have a zero inertia; a body with mass needs a
-        // positive-definite one (all leading minors > 0, Sylvester's criterion).
-        let minors = [ixx, ixx * iyy - ixy * ixy, inertia.determinant()];
-        let zero = inertia.iter().all(|&v| v == 0.0);
-        if (mass > 0.0 || !zero) && minors.iter().any(|&m| m.is_nan() || m <= 0.0) {
+        // Positive semi-definite, as urdfdom and Pinocchio take it: a zero inertia (a point
+        // mass, a placeholder link) and a singular one (a thin rod's zero moment about its
+        // axis) are URDFs that ship; a negative principal moment is no body's (rounding aside).
+        let moments = inertia.symmetric_eigenvalues();
+        let largest = moments.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        if moments
+            .iter()
+            .any(|&v| !v.is_finite() || v < -1e-12 * largest)
+        {
             return Err(self.invalid(
                 i,
                 &format!(
-                    "a positive-definite inertia for mass {mass}, found ixx {ixx} ixy {ixy} ixz {ixz} iyy {iyy} iyz {iyz} izz {izz}"
+                    "a positive semi-definite inertia (no negative principal moment) for mass {mass}, found ixx {ixx} ixy {ixy} ixz {ixz} iyy {iyy} iyz {iyz} izz {izz}"
                 ),
             ));
         }
@@ -736,12 +740,19 @@ impl Parser<'_, '_> {
                     ));
                 }
                 let velocity = self.number_or(l, "velocity", f64::INFINITY)?;
-                // A fixed joint's limit is ignored (URDFs often write velocity="0" there).
-                if velocity <= 0.0 && kind != JointKind::Fixed {
-                    return Err(
-                        self.invalid(l, &format!("a positive `velocity` limit, found {velocity}"))
-                    );
+                // A fixed joint's limit is ignored.
+                if velocity < 0.0 && kind != JointKind::Fixed {
+                    return Err(self.invalid(
+                        l,
+                        &format!("a non-negative `velocity` limit, found {velocity}"),
+                    ));
                 }
+                // velocity="0" is what URDF exporters write for a limit not given: no limit.
+                let velocity = if velocity == 0.0 {
+                    f64::INFINITY
+                } else {
+                    velocity
+                };
                 let effort = self.number_or(l, "effort", f64::INFINITY)?;
                 if effort < 0.0 {
                     return Err(
@@ -925,12 +936,8 @@ mod tests {
         };
         for (limit, expected) in [
             (
-                r#"<limit lower="-1" upper="1" velocity="0"/>"#,
-                "positive `velocity`",
-            ),
-            (
                 r#"<limit lower="-1" upper="1" velocity="-1"/>"#,
-                "positive `velocity`",
+                "non-negative `velocity`",
             ),
             (
                 r#"<limit lower="1" upper="-1" velocity="1"/>"#,
@@ -953,25 +960,42 @@ mod tests {
         let bad_mass = link(r#"<mass value="-1"/><inertia ixx="1" iyy="1" izz="1"/>"#);
         let err = parse_urdf(&bad_mass).unwrap_err();
         assert_eq!(err.position().map(|p| p.0), Some(3), "{err}");
-        // Not positive definite: a zero moment, and an off-diagonal larger than the diagonal.
+        // A negative principal moment: an off-diagonal larger than the diagonal, a negative
+        // diagonal.
         for inertia in [
-            r#"<inertia ixx="1" iyy="0" izz="1"/>"#,
             r#"<inertia ixx="1" ixy="2" iyy="1" izz="1"/>"#,
             r#"<inertia ixx="-1" iyy="1" izz="1"/>"#,
         ] {
             let text = link(&format!(r#"<mass value="2"/>{inertia}"#));
             let err = parse_urdf(&text).unwrap_err();
             assert!(
-                err.to_string().contains("positive-definite"),
+                err.to_string().contains("positive semi-definite"),
                 "{inertia}: {err}"
             );
             assert_eq!(err.position().map(|p| p.0), Some(3), "{err}");
         }
-        // A massless placeholder with a zero inertia is a valid URDF.
-        parse_urdf(&link(
+        // Valid URDFs as they ship (the SO-101's and TALOS's arms, finger_edu): a massless
+        // placeholder, a point mass, a thin rod with no moment about its axis.
+        for inertial in [
             r#"<mass value="0"/><inertia ixx="0" iyy="0" izz="0"/>"#,
-        ))
-        .unwrap();
+            r#"<mass value="0.1"/><inertia ixx="0" iyy="0" izz="0"/>"#,
+            r#"<mass value="0.03"/><inertia ixx="0.00012" iyy="0.00012" izz="0"/>"#,
+        ] {
+            parse_urdf(&link(inertial)).unwrap_or_else(|e| panic!("{inertial}: {e}"));
+        }
+    }
+
+    /// `velocity="0"`, as exporters write a limit they were not given, is no velocity limit
+    /// (as the controller reads it) rather than a joint that may not move.
+    #[test]
+    fn a_zero_velocity_limit_is_no_limit() {
+        let text = two_links(
+            "  <joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/>\n    <limit lower=\"-1\" upper=\"1\" velocity=\"0\" effort=\"0\"/></joint>",
+        );
+        let robot = parse_urdf(&text).unwrap();
+        let limit = robot.joints[0].limit.unwrap();
+        assert_eq!(limit.velocity, f64::INFINITY);
+        assert_eq!((limit.lower, limit.upper), (-1.0, 1.0));
     }
 
     #[test]
