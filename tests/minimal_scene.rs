@@ -91,3 +91,82 @@ fn the_minimal_scene_runs() {
     let max = ee["error"]["max"].as_f64().unwrap();
     assert!(max < 1e-3, "end-effector error {max} m");
 }
+
+/// A six-joint arm (the shipped UR5) in a scene with no `[limits]` section: the LWR4's seven
+/// acceleration limits are not forced on it (they were, and the run was refused); it runs with
+/// its URDF's position and velocity limits and no acceleration or jerk limit, and
+/// `tpm check-limits` reads the log's limits the same way.
+#[test]
+fn a_six_joint_arm_runs_without_a_limits_section() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("six_joints_no_limits");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let robots = Path::new(ROOT).join("robots");
+    let scene = dir.join("ur5-minimal.toml");
+    std::fs::write(
+        &scene,
+        format!(
+            r#"robot = "{}"
+package_dirs = ["{}"]
+tip_link = "tool0"
+
+[trajectory]
+type = "circle"
+radius = 0.05
+normal = [0.0, 0.0, 1.0]
+start_direction = [1.0, 0.0, 0.0]
+period = 4.0
+
+[[obstacles]]
+name = "ball"
+shape = {{ type = "ball", radius = 0.05 }}
+position = [1.0, 1.0, 0.0]
+"#,
+            robots.join("ur_description/urdf/ur5_robot.urdf").display(),
+            robots.display()
+        ),
+    )
+    .unwrap();
+    let loaded = sim::Scene::load(&scene).unwrap();
+    let prepared = sim::Prepared::new(loaded, &sim::RunOptions::default()).unwrap();
+    assert_eq!(
+        prepared.controller.config().limits,
+        control::LimitsSpec::none()
+    );
+    let log = dir.join("ur5.mcap");
+    let run = Command::new(env!("CARGO_BIN_EXE_tpm"))
+        .current_dir(&dir)
+        .args(["run", scene.to_str().unwrap(), "--duration", "0.3"])
+        .args(["--out", log.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let check = Command::new(env!("CARGO_BIN_EXE_tpm"))
+        .args(["check-limits", log.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&check.stdout).unwrap();
+    assert!(
+        report["limits"]
+            .as_str()
+            .unwrap()
+            .contains("no acceleration or jerk limit"),
+        "{}",
+        report["limits"]
+    );
+    let joints = report["joints"].as_array().unwrap();
+    assert_eq!(joints.len(), 6);
+    for j in joints {
+        assert!(j["acceleration"].is_null(), "{j}");
+        assert!(j["velocity"].as_f64().unwrap() > 0.0, "{j}");
+    }
+    assert_eq!(
+        report["accepted"], true,
+        "position and velocity limits kept"
+    );
+    assert_eq!(check.status.code(), Some(0));
+}

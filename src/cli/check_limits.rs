@@ -4,10 +4,10 @@
 //! q is the initial position plus the integral of the command) against the limits.
 //!
 //! The limits: by default the log's own robot (`/robot_description`: position and velocity)
-//! and scene (its `[limits]`, or the LWR4 defaults); `--scene` takes both from a scene file;
-//! `--limits` overrides any of them from a TOML file (`lower`, `upper`, `velocity`,
-//! `acceleration`, `jerk`, one value per joint). Exit code 0 when the stream is accepted, 1
-//! when it breaks a limit, 2 for bad input.
+//! and scene (its `[limits]`, or the defaults: the LWR4's on a 7-joint arm, none on others);
+//! `--scene` takes both from a scene file; `--limits` overrides any of them from a TOML file
+//! (`lower`, `upper`, `velocity`, `acceleration`, `jerk`, one value per joint). Exit code 0 when
+//! the stream is accepted, 1 when it breaks a limit, 2 for bad input.
 
 use super::CliError;
 use control::StreamCheck;
@@ -53,7 +53,13 @@ fn limits_of(
     let robot = kinematics::parse_urdf(urdf)
         .map_err(|e| CliError::input(format!("{}: {e}", urdf_path.display())))?;
     let chain = sim::scene_chain(scene, &robot).map_err(input)?;
-    let limits = joint_limits(&chain, &scene.controller.limits).map_err(|e| {
+    // As a run of the scene takes them.
+    let spec = if scene.spans.limits.is_empty() {
+        sim::scene::default_limits(chain.dof())
+    } else {
+        scene.controller.limits.clone()
+    };
+    let limits = joint_limits(&chain, &spec).map_err(|e| {
         let at = scene.error_at(&scene.spans.limits, e.to_string());
         input(at)
     })?;
@@ -109,10 +115,18 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
         Some(_) => None,
         None => logged_scene.as_ref(),
     };
-    what += if scene_limits.is_some_and(|s| s.spans.limits.is_empty()) {
-        " (URDF; no [limits]: the LWR4 defaults)"
-    } else {
-        " (URDF and [limits])"
+    what += match scene_limits {
+        Some(s) if s.spans.limits.is_empty() => {
+            if sim::scene::default_limits(limits.len())
+                .acceleration
+                .is_some()
+            {
+                " (URDF; no [limits]: the LWR4 defaults)"
+            } else {
+                " (URDF; no [limits]: no acceleration or jerk limit)"
+            }
+        }
+        _ => " (URDF and [limits])",
     };
     if let Some(path) = &args.limits {
         let file = LimitsFile::load(path).map_err(input)?;

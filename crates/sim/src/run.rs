@@ -90,6 +90,9 @@ impl Prepared {
         if scene.q0.is_empty() {
             scene.q0 = crate::scene::default_q0(&chain);
         }
+        if scene.spans.limits.is_empty() {
+            scene.controller.limits = crate::scene::default_limits(chain.dof());
+        }
         check_q0(&scene, &chain)?;
         resolve_links(&mut scene, &chain)?;
 
@@ -145,11 +148,6 @@ impl Prepared {
                 control::ControlError::BadParameter { name, .. } => {
                     parameter_error(&scene, name, e.to_string())
                 }
-                control::ControlError::BadLimits { .. } if scene.spans.limits.is_empty() => scene
-                    .error_at(
-                        &scene.spans.controller,
-                        format!("{e} (the scene has no [limits] section, so the LWR4 defaults apply: give one for this robot)"),
-                    ),
                 control::ControlError::BadLimits { .. } => {
                     scene.error_at(&scene.spans.limits, e.to_string())
                 }

@@ -229,6 +229,19 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
+/// The acceleration and jerk limits of a scene without `[limits]` on a chain of `dof` joints:
+/// the LWR4 defaults ([`LimitsSpec::lwr4`]) on a 7-joint arm, none on any other (an arm's own
+/// limits are in its data sheet, not its URDF: give them in `[limits]`). Position and velocity
+/// limits come from the URDF either way.
+pub fn default_limits(dof: usize) -> LimitsSpec {
+    let lwr4 = LimitsSpec::lwr4();
+    if lwr4.acceleration.as_ref().is_some_and(|a| a.len() == dof) {
+        lwr4
+    } else {
+        LimitsSpec::none()
+    }
+}
+
 /// The start configuration of a scene without `q0`: every joint bent away from 0 (a straight
 /// arm is singular), alternating in sign: joint i (from 0) at mid-range + (-1)^i min(0.5,
 /// range / 4) rad, inside its limits; a continuous or unlimited joint at (-1)^i 0.5 rad. The
@@ -497,7 +510,7 @@ struct ControllerFile {
 }
 
 /// `[limits]`: per-joint acceleration (rad/s^2) and jerk (rad/s^3) limits; an absent key is
-/// no limit, an absent section the LWR4 defaults.
+/// no limit, an absent section [`default_limits`].
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct LimitsSection {
