@@ -13,8 +13,8 @@ use parry3d_f64::bounding_volume::{Aabb, BoundingSphere, BoundingVolume};
 use parry3d_f64::math::{Pose, Real, Rotation, Vector};
 use parry3d_f64::partitioning::BvhNode;
 use parry3d_f64::query::details::contact_convex_polyhedron_ball;
-use parry3d_f64::query::{Contact, DefaultQueryDispatcher, QueryDispatcher};
-use parry3d_f64::shape::{Ball, HalfSpace, SharedShape};
+use parry3d_f64::query::{Contact, DefaultQueryDispatcher, PointQuery, QueryDispatcher};
+use parry3d_f64::shape::{Ball, Cylinder, HalfSpace, SharedShape};
 use serde::Deserialize;
 
 /// One obstacle of a scene: a shape at a pose, fixed or moving.
@@ -268,6 +268,8 @@ pub struct ObstacleSet {
 struct LinkParts {
     /// Whether the link's shape is a compound (its parts then have their own poses and AABBs).
     compound: bool,
+    /// Whether every part is `convex_vs_ball` (a ball obstacle then takes [`ObstacleSet::ball_contact`]).
+    convex_vs_ball: bool,
     parts: Vec<LinkPart>,
 }
 
@@ -275,7 +277,12 @@ struct LinkParts {
 struct LinkPart {
     /// The part's pose in the link frame (identity when the link is not a compound).
     pose: Pose,
+    /// `pose.rotation.inverse()` (a conjugate: exact), as `Pose::inv_mul` computes it.
+    inv_rotation: Rotation,
     shape: SharedShape,
+    /// The shape when it is a cylinder, for a direct call of its point projection (the one
+    /// `shape`'s dynamic dispatch reaches).
+    cylinder: Option<Cylinder>,
     /// The compound's BVH leaf of this part: its AABB in the link frame.
     aabb: Aabb,
     /// parry's dispatcher sends this part against a ball to `contact_convex_polyhedron_ball`:
@@ -287,18 +294,21 @@ impl LinkParts {
     fn new(shape: &SharedShape) -> Self {
         let part = |pose: Pose, shape: &SharedShape, aabb: Aabb| LinkPart {
             pose,
+            inv_rotation: pose.rotation.inverse(),
+            cylinder: shape.as_cylinder().copied(),
             convex_vs_ball: shape.as_ball().is_none()
                 && shape.as_shape::<HalfSpace>().is_none()
                 && shape.is_convex(),
             shape: shape.clone(),
             aabb,
         };
-        match shape.as_compound() {
+        let mut link = match shape.as_compound() {
             // A leaf whose AABB meets the query's is inside every ancestor's (their AABBs are
             // the leaves' exact min/max), so a pruned traversal visits a subsequence of the
             // full one: this order.
             Some(c) => LinkParts {
                 compound: true,
+                convex_vs_ball: false,
                 parts: c
                     .bvh()
                     .leaves(|_: &BvhNode| true)
@@ -310,9 +320,12 @@ impl LinkParts {
             },
             None => LinkParts {
                 compound: false,
+                convex_vs_ball: false,
                 parts: vec![part(Pose::IDENTITY, shape, Aabb::new_invalid())],
             },
-        }
+        };
+        link.convex_vs_ball = link.parts.iter().all(|p| p.convex_vs_ball);
+        link
     }
 }
 
@@ -443,8 +456,16 @@ impl ObstacleField for ObstacleSet {
         let link = self.arm.links.get(frame)?.as_ref()?;
         let pose = iso_to_pose(frame_pose);
         let centre = pose.transform_point(link.center);
+        // The first obstacles' sphere gaps, kept for the second pass (the same values).
+        let mut gaps = [0.0; 8];
         let first = (0..self.len())
-            .map(|i| (i, self.apart(link, centre, i)))
+            .map(|i| {
+                let apart = self.apart(link, centre, i);
+                if let Some(g) = gaps.get_mut(i) {
+                    *g = apart;
+                }
+                (i, apart)
+            })
             .reduce(|a, b| if b.1 < a.1 { b } else { a })?
             .0;
         let mut best = self
@@ -453,7 +474,10 @@ impl ObstacleField for ObstacleSet {
         for i in (0..self.len()).filter(|&i| i != first) {
             let (at, bound) = best.map_or((usize::MAX, f64::INFINITY), |b| (b.0, b.1.distance));
             // A lower index wins a tie, as in index order.
-            let apart = self.apart(link, centre, i);
+            let apart = match gaps.get(i) {
+                Some(&g) => g,
+                None => self.apart(link, centre, i),
+            };
             if apart > bound || (i > at && apart >= bound) {
                 continue;
             }
@@ -499,6 +523,11 @@ impl ObstacleSet {
         let link = self.link_parts[frame].as_ref()?;
         let prediction = max_distance.clamp(0.0, FAR);
         let pos2 = &self.shape_world[index];
+        if let Some(ball) = &self.balls[index]
+            && link.convex_vs_ball
+        {
+            return Self::ball_contact(link, pose, pos2, ball, prediction);
+        }
         let pos12 = pose.inv_mul(pos2);
         let c = if link.compound {
             let aabb2 = self.shapes[index].compute_aabb(&pos12).loosened(prediction);
@@ -526,6 +555,71 @@ impl ObstacleSet {
         })
     }
 
+    /// `link_contact` against a ball when every part of the link is `convex_vs_ball`: the
+    /// same operations on the same values, so the same bits, but a part's query stops at its
+    /// distance, its projected point and the normal there (`contact_convex_polyhedron_ball`'s
+    /// first half, [`ball_hit`]), the ball's centre carried into the part's frame alone
+    /// (`Pose::inv_mul`'s translation). The rotations the contact's second point needs
+    /// (`pos12`'s and the part's), and the points' ways back to the world, are computed once,
+    /// for the part that wins.
+    fn ball_contact(
+        link: &LinkParts,
+        pose: &Pose,
+        pos2: &Pose,
+        ball: &Ball,
+        prediction: Real,
+    ) -> Option<LinkProximity> {
+        let inv_rot1 = pose.rotation.inverse();
+        // pos12.translation: the ball's centre in the link frame.
+        let center12 = inv_rot1 * (pos2.translation - pose.translation);
+        let (k, hit) = if link.compound {
+            // `Ball::compute_aabb` at pos12, loosened.
+            let aabb2 = Aabb::new(
+                center12 + Vector::splat(-ball.radius),
+                center12 + Vector::splat(ball.radius),
+            )
+            .loosened(prediction);
+            let mut best: Option<(usize, BallHit)> = None;
+            for (k, part) in link.parts.iter().enumerate() {
+                if !part.aabb.intersects(&aabb2) {
+                    continue;
+                }
+                // part.pose.inv_mul(&pos12).translation.
+                let center = part.inv_rotation * (center12 - part.pose.translation);
+                if let Some(hit) = ball_hit(part, center, ball, prediction)
+                    && best.is_none_or(|b| hit.dist < b.1.dist)
+                {
+                    best = Some((k, hit));
+                }
+            }
+            best?
+        } else {
+            (0, ball_hit(&link.parts[0], center12, ball, prediction)?)
+        };
+        let part = &link.parts[k];
+        // The contact's second point, in the ball's frame: the rest of
+        // `contact_convex_polyhedron_ball`, with the rotation of `pos12` (and of the part's
+        // `inv_mul` for a compound).
+        let rot12 = inv_rot1 * pos2.rotation;
+        let rot = if link.compound {
+            part.inv_rotation * rot12
+        } else {
+            rot12
+        };
+        let normal2 = rot.inverse() * -hit.normal1;
+        let point2 = normal2 * ball.radius;
+        let point1 = if link.compound {
+            part.pose * hit.point1
+        } else {
+            hit.point1
+        };
+        Some(LinkProximity {
+            on_link: vec_to_point(*pose * point1),
+            on_obstacle: vec_to_point(*pos2 * point2),
+            distance: hit.dist,
+        })
+    }
+
     /// parry's dispatched `contact` between one part and obstacle `index` at `pos12` (the
     /// obstacle in the part's frame).
     fn part_contact(
@@ -544,6 +638,44 @@ impl ObstacleSet {
                 .ok()?,
         }
     }
+}
+
+/// A convex part against a ball, in the part's frame, as far as the distance decides.
+#[derive(Clone, Copy)]
+struct BallHit {
+    point1: Vector,
+    normal1: Vector,
+    dist: Real,
+}
+
+/// The first half of parry's `contact_convex_polyhedron_ball` (the same operations in the same
+/// order) for the ball's centre at `center` in the part's frame: the projection, the distance
+/// and the part's normal, when the distance is within `prediction`.
+fn ball_hit(part: &LinkPart, center: Vector, ball: &Ball, prediction: Real) -> Option<BallHit> {
+    let (proj, f1) = match &part.cylinder {
+        Some(cylinder) => cylinder.project_local_point_and_get_feature(center),
+        None => part.shape.project_local_point_and_get_feature(center),
+    };
+    let (dir1, len) = (proj.point - center).normalize_and_length();
+    let (dist, normal1) = if len >= parry3d_f64::math::DEFAULT_EPSILON {
+        if proj.is_inside {
+            (-len - ball.radius, dir1)
+        } else {
+            (len - ball.radius, -dir1)
+        }
+    } else {
+        let normal1 = part
+            .shape
+            .feature_normal_at_point(proj.subshape, f1, proj.point)
+            .or_else(|| proj.point.try_normalize())
+            .unwrap_or(Vector::Y);
+        (-ball.radius, normal1)
+    };
+    (dist <= prediction).then_some(BallHit {
+        point1: proj.point,
+        normal1,
+        dist,
+    })
 }
 
 /// Beyond this (m) a link and an obstacle are not compared at all.
@@ -693,10 +825,11 @@ mod tests {
     }
 
     /// `link_contact` is parry's `contact` taken apart (no dispatch, a compound's parts asked
-    /// directly): for links that are one shape or compounds of one to five parts (cylinders as
-    /// the LWR4's, a box, a ball, a capsule, a convex hull) against every obstacle shape, at
-    /// random poses and with bounds that cut queries off, the same points and distance bit for
-    /// bit as `parry3d_f64::query::contact` on the link's whole shape.
+    /// directly, against a ball only the winning part's rotations): for links that are one
+    /// shape or compounds of one to five parts (cylinders as the LWR4's, a box, a ball, a
+    /// capsule, a convex hull) against every obstacle shape, at random poses and with bounds
+    /// that cut queries off, and for balls centred on a link's surface, the same points and
+    /// distance bit for bit as `parry3d_f64::query::contact` on the link's whole shape.
     #[test]
     fn link_contact_is_parrys_contact_bit_for_bit() {
         let mut uniform = fixtures::uniform(0x9e37_79b9_7f4a_7c15_u64);
@@ -738,6 +871,7 @@ mod tests {
             SharedShape::compound(vec![(at(0.0, 0.02, 0.0, 0.5), hull)]),
             SharedShape::ball(0.06),
             SharedShape::capsule_z(0.1, 0.04),
+            SharedShape::cuboid(0.05, 0.02, 0.1),
         ];
         let links = shapes
             .iter()
@@ -766,7 +900,31 @@ mod tests {
                 half_height: 0.06,
             },
         ];
-        let (mut found, mut cut_off) = (0, 0);
+        let bits = |lp: Option<LinkProximity>| {
+            lp.map(|lp| {
+                let (a, b) = (lp.on_link, lp.on_obstacle);
+                [lp.distance, a.x, a.y, a.z, b.x, b.y, b.z].map(f64::to_bits)
+            })
+        };
+        let parrys = |set: &ObstacleSet, pose: &Pose, frame: usize, index: usize, bound: f64| {
+            let link = set.arm.links[frame].as_ref().unwrap();
+            parry3d_f64::query::contact(
+                pose,
+                &*link.shape,
+                &set.shape_world[index],
+                &*set.shapes[index],
+                bound.clamp(0.0, FAR),
+            )
+            .unwrap()
+            .map(|c| LinkProximity {
+                on_link: vec_to_point(c.point1),
+                on_obstacle: vec_to_point(c.point2),
+                distance: c.dist,
+            })
+        };
+        // (found, cut off), by all queries and by those against a ball that take
+        // `ball_contact`.
+        let (mut found, mut cut_off, mut ball_found, mut ball_cut_off) = (0, 0, 0, 0);
         for _ in 0..300 {
             let specs: Vec<ObstacleSpec> = obstacles
                 .iter()
@@ -785,30 +943,13 @@ mod tests {
                 UnitQuaternion::from_euler_angles(3.0 * uniform(), 3.0 * uniform(), uniform()),
             );
             let pose = iso_to_pose(&frame_pose);
-            for (frame, link) in arm.links.iter().enumerate() {
-                let link = link.as_ref().unwrap();
+            for frame in 0..arm.links.len() {
                 for index in 0..set.len() {
+                    let via_ball = set.balls[index].is_some()
+                        && set.link_parts[frame].as_ref().unwrap().convex_vs_ball;
                     for max_distance in [f64::INFINITY, 0.1, 0.02, 0.0, -0.01] {
                         let direct = set.link_contact(frame, &pose, index, max_distance);
-                        let parry = parry3d_f64::query::contact(
-                            &pose,
-                            &*link.shape,
-                            &set.shape_world[index],
-                            &*set.shapes[index],
-                            max_distance.clamp(0.0, FAR),
-                        )
-                        .unwrap()
-                        .map(|c| LinkProximity {
-                            on_link: vec_to_point(c.point1),
-                            on_obstacle: vec_to_point(c.point2),
-                            distance: c.dist,
-                        });
-                        let bits = |lp: Option<LinkProximity>| {
-                            lp.map(|lp| {
-                                let (a, b) = (lp.on_link, lp.on_obstacle);
-                                [lp.distance, a.x, a.y, a.z, b.x, b.y, b.z].map(f64::to_bits)
-                            })
-                        };
+                        let parry = parrys(&set, &pose, frame, index, max_distance);
                         assert_eq!(
                             bits(direct),
                             bits(parry),
@@ -817,14 +958,41 @@ mod tests {
                         );
                         found += usize::from(direct.is_some());
                         cut_off += usize::from(direct.is_none());
+                        ball_found += usize::from(via_ball && direct.is_some());
+                        ball_cut_off += usize::from(via_ball && direct.is_none());
                     }
                 }
             }
         }
-        // Both answers are exercised, on every link and obstacle shape.
+        // Both answers are exercised, on every link and obstacle shape, and through the
+        // ball's path.
         assert!(
             found > 5000 && cut_off > 5000,
             "{found} found, {cut_off} cut off"
         );
+        assert!(
+            ball_found > 2000 && ball_cut_off > 2000,
+            "{ball_found} found, {ball_cut_off} cut off against balls"
+        );
+        // A ball's centre on the cuboid link's surface (its projection is itself, so the
+        // normal comes from the feature): a face, an edge, a corner.
+        let cuboid = shapes.len() - 1;
+        for at in [[0.05, 0.0, 0.0], [0.0, 0.02, -0.1], [0.05, -0.02, 0.1]] {
+            let set = ObstacleSet::new(&[ObstacleSpec::fixed(
+                "on",
+                ObstacleShape::Ball { radius: 0.04 },
+                at,
+            )])
+            .with_arm(arm.clone());
+            assert!(set.link_parts[cuboid].as_ref().unwrap().convex_vs_ball);
+            let direct = set.link_contact(cuboid, &Pose::IDENTITY, 0, f64::INFINITY);
+            assert_eq!(direct.map(|d| d.distance), Some(-0.04), "{at:?}");
+            let parry = parrys(&set, &Pose::IDENTITY, cuboid, 0, f64::INFINITY);
+            assert_eq!(
+                bits(direct),
+                bits(parry),
+                "{at:?}: {direct:?} against {parry:?}"
+            );
+        }
     }
 }
