@@ -651,6 +651,7 @@ struct BallHit {
 /// The first half of parry's `contact_convex_polyhedron_ball` (the same operations in the same
 /// order) for the ball's centre at `center` in the part's frame: the projection, the distance
 /// and the part's normal, when the distance is within `prediction`.
+#[inline(always)]
 fn ball_hit(part: &LinkPart, center: Vector, ball: &Ball, prediction: Real) -> Option<BallHit> {
     let (proj, f1) = match &part.cylinder {
         Some(cylinder) => cylinder.project_local_point_and_get_feature(center),
