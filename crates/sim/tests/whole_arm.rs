@@ -236,3 +236,64 @@ fn the_nearest_obstacle_to_a_link_is_the_one_every_query_in_index_order_finds() 
         "{queries} {ties} {not_first}"
     );
 }
+
+/// The same with more obstacles than `ObstacleSet` keeps sphere gaps for (eight): twelve
+/// balls and a box, the last ball a copy of the fourth (a tie across the kept gaps), and the
+/// winners beyond the eighth obstacle exercised.
+#[test]
+fn among_many_obstacles_the_nearest_to_a_link_is_the_one_in_index_order() {
+    let robot = load_urdf(&fixtures::lwr4_path()).unwrap();
+    let chain = Chain::from_robot(&robot, "link_0", "flange").unwrap();
+    let arm = ArmGeometry::new(&robot, &chain).unwrap();
+    let mut data = KinematicsData::new(&chain);
+    let mut uniform = fixtures::uniform(0x6a09_e667_f3bc_c908_u64);
+    let (mut beyond, mut ties) = (0, 0);
+    for _ in 0..100 {
+        let mut at = || {
+            [
+                0.8 * uniform() - 0.4,
+                0.8 * uniform() - 0.4,
+                1.1 * uniform(),
+            ]
+        };
+        let mut specs: Vec<ObstacleSpec> = (0..11)
+            .map(|k| ball(&format!("b{k}"), 0.02 + 0.005 * k as f64, at()))
+            .collect();
+        specs.insert(
+            5,
+            ObstacleSpec::fixed(
+                "box",
+                ObstacleShape::Cuboid {
+                    half_extents: [0.05, 0.1, 0.03],
+                },
+                at(),
+            ),
+        );
+        let mut copy = specs[3].clone();
+        copy.name = "b3-again".into();
+        specs.push(copy);
+        let set = ObstacleSet::new(&specs).with_arm(arm.clone());
+        let q: Vec<f64> = (0..7).map(|_| 2.0 * uniform() - 1.0).collect();
+        forward_kinematics(&chain, &mut data, &q);
+        for frame in arm.frames() {
+            let id = chain.frame(&chain.frames()[frame].name).unwrap();
+            let pose = *data.frame_pose(id);
+            let fast = set.nearest_to_link(frame, &pose);
+            let plain = InIndexOrder(&set).nearest_to_link(frame, &pose);
+            assert_eq!(fast, plain, "frame {frame}, q {q:?}");
+            let (i, lp) = fast.expect("obstacles within reach");
+            beyond += usize::from(i >= 8);
+            ties += usize::from(
+                i == 3
+                    && set
+                        .closest_to_link(frame, &pose, 12, f64::INFINITY)
+                        .map(|l| l.distance)
+                        == Some(lp.distance),
+            );
+        }
+    }
+    assert!(
+        beyond > 100 && ties > 20,
+        "{beyond} beyond the eighth, {ties} ties"
+    );
+}
