@@ -94,8 +94,8 @@ fn the_minimal_scene_runs() {
 
 /// A six-joint arm (the shipped UR5) in a scene with no `[limits]` section: the LWR4's seven
 /// acceleration limits are not forced on it (they were, and the run was refused); it runs with
-/// its URDF's position and velocity limits and no acceleration or jerk limit, and
-/// `tpm check-limits` reads the log's limits the same way.
+/// its URDF's position and velocity limits and the default 10 rad/s^2 on every joint, kept from
+/// the first tick, and `tpm check-limits` reads the log's limits the same way.
 #[test]
 fn a_six_joint_arm_runs_without_a_limits_section() {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("six_joints_no_limits");
@@ -131,7 +131,10 @@ position = [1.0, 1.0, 0.0]
     let prepared = sim::Prepared::new(loaded, &sim::RunOptions::default()).unwrap();
     assert_eq!(
         prepared.controller.config().limits,
-        control::LimitsSpec::none()
+        control::LimitsSpec {
+            acceleration: Some(vec![10.0; 6]),
+            jerk: None
+        }
     );
     let log = dir.join("ur5.mcap");
     let run = Command::new(env!("CARGO_BIN_EXE_tpm"))
@@ -154,19 +157,17 @@ position = [1.0, 1.0, 0.0]
         report["limits"]
             .as_str()
             .unwrap()
-            .contains("no acceleration or jerk limit"),
+            .contains("the default 10 rad/s^2 on every joint"),
         "{}",
         report["limits"]
     );
     let joints = report["joints"].as_array().unwrap();
     assert_eq!(joints.len(), 6);
     for j in joints {
-        assert!(j["acceleration"].is_null(), "{j}");
+        assert_eq!(j["acceleration"], 10.0, "{j}");
+        assert!(j["qddot"].as_f64().unwrap() <= 10.0 * (1.0 + 1e-9), "{j}");
         assert!(j["velocity"].as_f64().unwrap() > 0.0, "{j}");
     }
-    assert_eq!(
-        report["accepted"], true,
-        "position and velocity limits kept"
-    );
+    assert_eq!(report["accepted"], true, "every limit kept");
     assert_eq!(check.status.code(), Some(0));
 }

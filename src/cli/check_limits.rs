@@ -4,7 +4,7 @@
 //! q is the initial position plus the integral of the command) against the limits.
 //!
 //! The limits: by default the log's own robot (`/robot_description`: position and velocity)
-//! and scene (its `[limits]`, or the defaults: the LWR4's on a 7-joint arm, none on others);
+//! and scene (its `[limits]`, or the defaults: the LWR4's on a 7-joint arm, 10 rad/s^2 else);
 //! `--scene` takes both from a scene file; `--limits` overrides any of them from a TOML file
 //! (`lower`, `upper`, `velocity`, `acceleration`, `jerk`, one value per joint). Exit code 0 when
 //! the stream is accepted, 1 when it breaks a limit, 2 for bad input.
@@ -116,15 +116,11 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
         None => logged_scene.as_ref(),
     };
     what += match scene_limits {
+        Some(s) if s.spans.limits.is_empty() && limits.len() == 7 => {
+            " (URDF; no [limits]: the LWR4 defaults)"
+        }
         Some(s) if s.spans.limits.is_empty() => {
-            if sim::scene::default_limits(limits.len())
-                .acceleration
-                .is_some()
-            {
-                " (URDF; no [limits]: the LWR4 defaults)"
-            } else {
-                " (URDF; no [limits]: no acceleration or jerk limit)"
-            }
+            " (URDF; no [limits]: the default 10 rad/s^2 on every joint)"
         }
         _ => " (URDF and [limits])",
     };

@@ -17,6 +17,12 @@ use kinematics::{Chain, JointKind};
 /// limits the Franka Panda (a 7-joint arm of the same class) publishes (7.5–20 rad/s^2), lower
 /// on the heavier proximal joints.
 pub const LWR4_ACCELERATION: [f64; 7] = [10.0, 10.0, 10.0, 10.0, 15.0, 15.0, 15.0];
+/// The acceleration limit of every joint of an arm without seven joints whose scene gives none,
+/// rad/s^2: the lowest of [`LWR4_ACCELERATION`], below the limits the arms of this class publish
+/// or their vendors' motion planners use (the Panda's 7.5–20, UR's MoveIt configuration's 5 is
+/// lower: `scenes/ur5.toml` gives it).
+pub const DEFAULT_ACCELERATION: f64 = 10.0;
+
 /// Jerk limits of the LWR4 used when a 7-joint scene gives none, rad/s^3 (the Panda publishes
 /// 3750–10000 rad/s^3).
 pub const LWR4_JERK: [f64; 7] = [5000.0, 5000.0, 5000.0, 5000.0, 7500.0, 7500.0, 7500.0];
@@ -42,6 +48,19 @@ impl LimitsSpec {
         Self {
             acceleration: Some(LWR4_ACCELERATION.to_vec()),
             jerk: None,
+        }
+    }
+
+    /// The limits of a scene that gives none, for an arm of `dof` joints: [`LimitsSpec::lwr4`]
+    /// on seven joints, else [`DEFAULT_ACCELERATION`] on every joint; no jerk limit.
+    pub fn default_for(dof: usize) -> Self {
+        if dof == LWR4_ACCELERATION.len() {
+            Self::lwr4()
+        } else {
+            Self {
+                acceleration: Some(vec![DEFAULT_ACCELERATION; dof]),
+                jerk: None,
+            }
         }
     }
 }

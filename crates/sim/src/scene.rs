@@ -229,17 +229,12 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
-/// The acceleration and jerk limits of a scene without `[limits]` on a chain of `dof` joints:
-/// the LWR4 defaults ([`LimitsSpec::lwr4`]) on a 7-joint arm, none on any other (an arm's own
-/// limits are in its data sheet, not its URDF: give them in `[limits]`). Position and velocity
-/// limits come from the URDF either way.
+/// The acceleration and jerk limits of a scene without `[limits]` on a chain of `dof` joints
+/// ([`LimitsSpec::default_for`]): the LWR4 defaults on a 7-joint arm, 10 rad/s^2 on every joint
+/// of any other (an arm's own limits are in its data sheet, not its URDF: give them in
+/// `[limits]`); no jerk limit. Position and velocity limits come from the URDF either way.
 pub fn default_limits(dof: usize) -> LimitsSpec {
-    let lwr4 = LimitsSpec::lwr4();
-    if lwr4.acceleration.as_ref().is_some_and(|a| a.len() == dof) {
-        lwr4
-    } else {
-        LimitsSpec::none()
-    }
+    LimitsSpec::default_for(dof)
 }
 
 /// The start configuration of a scene without `q0`: every joint bent away from 0 (a straight
