@@ -171,3 +171,83 @@ position = [1.0, 1.0, 0.0]
     assert_eq!(report["accepted"], true, "every limit kept");
     assert_eq!(check.status.code(), Some(0));
 }
+
+/// Bodies with a point mass and a zero inertia, each on its own joint's axis (so the second
+/// joint's inertia is zero, as a thin link's about its axis is): the URDF is taken (as urdfdom
+/// takes it) and the Rapier arm follows the command without a NaN or a contact.
+#[test]
+fn point_mass_links_run_on_the_rapier_arm() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("point_masses");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let link = |name: &str| {
+        format!(
+            r#"<link name="{name}"><inertial><mass value="1"/><inertia ixx="0" iyy="0" izz="0"/></inertial></link>"#
+        )
+    };
+    let joint = |name: &str, parent: &str, child: &str, at: &str| {
+        format!(
+            r#"<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/><origin xyz="{at}"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="2" effort="10"/></joint>"#
+        )
+    };
+    let urdf = format!(
+        "<robot name=\"points\">\n{}\n{}\n{}\n{}\n{}\n</robot>\n",
+        r#"<link name="base"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1"/></inertial></link>"#,
+        link("a"),
+        link("b"),
+        joint("j1", "base", "a", "0 0 0.1"),
+        joint("j2", "a", "b", "0.3 0 0"),
+    );
+    std::fs::write(dir.join("points.urdf"), urdf).unwrap();
+    let scene = dir.join("points.toml");
+    std::fs::write(
+        &scene,
+        r#"robot = "points.urdf"
+
+[controller]
+elevation_axis = "off"
+
+[trajectory]
+type = "circle"
+radius = 0.05
+normal = [0.0, 0.0, 1.0]
+start_direction = [1.0, 0.0, 0.0]
+period = 2.0
+
+[[obstacles]]
+name = "ball"
+shape = { type = "ball", radius = 0.05 }
+position = [1.0, 1.0, 0.0]
+"#,
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_tpm"))
+        .current_dir(&dir)
+        .args(["run", "points.toml", "--summary-json", "s.json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
+    assert_eq!(summary["contacts"], 0);
+    let ee = summary["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == "end_effector")
+        .unwrap();
+    let final_error = ee["error"]["last"].as_f64().unwrap();
+    assert!(
+        final_error < 5e-3,
+        "end-effector error at the end {final_error} m"
+    );
+    let peak = summary["joint_rates"][0]["peak"].as_f64().unwrap();
+    assert!(
+        peak > 0.1 && peak.is_finite(),
+        "joint 1 moved: {peak} rad/s"
+    );
+}
