@@ -39,10 +39,27 @@ trap 'git -C "$root" worktree remove --force "$tree/base" >/dev/null 2>&1 || tru
 git worktree add --detach --quiet "$tree/base" "$sha"
 
 # Builds the benches of the tree $1 into the target $2 (only the bench targets named in
-# BENCHES, if set), cargo's output in $3; stops the script if the build fails.
+# BENCHES that the tree has, if set: an older revision may lack one), cargo's output in $3;
+# stops the script if the build fails.
 build() {
-    local only=()
-    for b in ${BENCHES:-}; do only+=(--bench "$b"); done
+    local only=() have
+    have="$(cd "$1" && cargo metadata --no-deps --format-version 1 | python3 -c '
+import json, sys
+for p in json.load(sys.stdin)["packages"]:
+    for t in p["targets"]:
+        if "bench" in t["kind"]:
+            print(t["name"])')"
+    for b in ${BENCHES:-}; do
+        if grep -qxF "$b" <<< "$have"; then
+            only+=(--bench "$b")
+        else
+            echo "   ($1 has no bench target $b)"
+        fi
+    done
+    if [ -n "${BENCHES:-}" ] && [ ${#only[@]} -eq 0 ]; then
+        echo "   no bench target of BENCHES in $1" > "$3"
+        return
+    fi
     (cd "$1" && CARGO_TARGET_DIR="$2" cargo bench --workspace --no-run "${only[@]}") > "$3" 2>&1 \
         || { tail -n 20 "$3"; exit 1; }
 }
