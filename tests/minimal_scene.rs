@@ -92,6 +92,26 @@ fn the_minimal_scene_runs() {
     assert!(max < 1e-3, "end-effector error {max} m");
 }
 
+/// A 5 cm circle about z, one lap in `period` s, and a ball 1.4 m from the base: the path and
+/// obstacle of a scene that only tests that a robot runs.
+fn circle_and_far_ball(period: f64) -> String {
+    format!(
+        r#"
+[trajectory]
+type = "circle"
+radius = 0.05
+normal = [0.0, 0.0, 1.0]
+start_direction = [1.0, 0.0, 0.0]
+period = {period:?}
+
+[[obstacles]]
+name = "ball"
+shape = {{ type = "ball", radius = 0.05 }}
+position = [1.0, 1.0, 0.0]
+"#
+    )
+}
+
 /// A six-joint arm (the shipped UR5) in a scene with no `[limits]` section: the LWR4's seven
 /// acceleration limits are not forced on it (they were, and the run was refused); it runs with
 /// its URDF's position and velocity limits and the default 10 rad/s^2 on every joint, kept from
@@ -109,21 +129,10 @@ fn a_six_joint_arm_runs_without_a_limits_section() {
             r#"robot = "{}"
 package_dirs = ["{}"]
 tip_link = "tool0"
-
-[trajectory]
-type = "circle"
-radius = 0.05
-normal = [0.0, 0.0, 1.0]
-start_direction = [1.0, 0.0, 0.0]
-period = 4.0
-
-[[obstacles]]
-name = "ball"
-shape = {{ type = "ball", radius = 0.05 }}
-position = [1.0, 1.0, 0.0]
-"#,
+{}"#,
             robots.join("ur_description/urdf/ur5_robot.urdf").display(),
-            robots.display()
+            robots.display(),
+            circle_and_far_ball(4.0),
         ),
     )
     .unwrap();
@@ -202,23 +211,10 @@ fn point_mass_links_run_on_the_rapier_arm() {
     let scene = dir.join("points.toml");
     std::fs::write(
         &scene,
-        r#"robot = "points.urdf"
-
-[controller]
-elevation_axis = "off"
-
-[trajectory]
-type = "circle"
-radius = 0.05
-normal = [0.0, 0.0, 1.0]
-start_direction = [1.0, 0.0, 0.0]
-period = 2.0
-
-[[obstacles]]
-name = "ball"
-shape = { type = "ball", radius = 0.05 }
-position = [1.0, 1.0, 0.0]
-"#,
+        format!(
+            "robot = \"points.urdf\"\n\n[controller]\nelevation_axis = \"off\"\n{}",
+            circle_and_far_ball(2.0)
+        ),
     )
     .unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_tpm"))

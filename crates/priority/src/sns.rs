@@ -984,8 +984,28 @@ mod tests {
         ));
     }
 
-    /// Whole-arm-shaped stacks (a 3-row task, a 1-row task, then more 1-row tasks than the
-    /// variables leave room for) in tight boxes around `from`: the kept saturation sets give
+    /// A whole-arm-shaped stack on `n` variables (a 3-row task, a 1-row task, then `ones` 1-row
+    /// tasks, more than the variables leave room for) and a tight box `lo`, `hi` around a
+    /// `from`: (stack, from, lo, hi).
+    fn whole_arm_case(
+        next: &mut impl FnMut() -> f64,
+        n: usize,
+        ones: usize,
+    ) -> (Stack, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let mut st = Stack::new(n, 4 + ones, 2 + ones);
+        for d in [3, 1].into_iter().chain(std::iter::repeat_n(1, ones)) {
+            let (mut a, mut b) = st.push_rows(d).unwrap();
+            a.iter_mut().for_each(|v| *v = next());
+            b.iter_mut().for_each(|v| *v = 0.5 * next());
+        }
+        let from: Vec<f64> = (0..n).map(|_| 0.2 * next()).collect();
+        let lo: Vec<f64> = from.iter().map(|f| f - 0.1 - 0.1 * next()).collect();
+        let hi: Vec<f64> = from.iter().map(|f| f + 0.1 + 0.1 * next()).collect();
+        (st, from, lo, hi)
+    }
+
+    /// Whole-arm-shaped stacks ([`whole_arm_case`]) in tight boxes around `from`: the kept
+    /// saturation sets give
     /// the result of a solver that keeps one, bit for bit (x, scales, saturations, F and task
     /// states), in fewer factorizations.
     #[test]
@@ -995,16 +1015,7 @@ mod tests {
         let n = 7;
         let (mut kept, mut one) = (0, 0);
         for case in 0..300 {
-            let ones = 4 + case % 5;
-            let mut st = Stack::new(n, 4 + ones, 2 + ones);
-            for d in [3, 1].into_iter().chain(std::iter::repeat_n(1, ones)) {
-                let (mut a, mut b) = st.push_rows(d).unwrap();
-                a.iter_mut().for_each(|v| *v = next());
-                b.iter_mut().for_each(|v| *v = 0.5 * next());
-            }
-            let from: Vec<f64> = (0..n).map(|_| 0.2 * next()).collect();
-            let lo: Vec<f64> = from.iter().map(|f| f - 0.1 - 0.1 * next()).collect();
-            let hi: Vec<f64> = from.iter().map(|f| f + 0.1 + 0.1 * next()).collect();
+            let (st, from, lo, hi) = whole_arm_case(&mut next, n, 4 + case % 5);
             let mut a = SnsSolver::new(n, st.rows(), st.len());
             let mut b = SnsSolver::new(n, st.rows(), st.len()).with_saturation_slots(1);
             let damping = Damping::default();
@@ -1040,7 +1051,7 @@ mod tests {
         );
     }
 
-    /// Whole-arm-shaped stacks in tight boxes, as above: without F the command is the same,
+    /// Whole-arm-shaped stacks ([`whole_arm_case`]): without F the command is the same,
     /// bit for bit (x, scales, saturations), in no more factorizations, and fewer over all.
     #[test]
     fn a_solve_without_f_gives_the_same_command_in_fewer_factorizations() {
@@ -1049,16 +1060,7 @@ mod tests {
         let n = 7;
         let (mut with, mut without) = (0, 0);
         for case in 0..300 {
-            let ones = 4 + case % 5;
-            let mut st = Stack::new(n, 4 + ones, 2 + ones);
-            for d in [3, 1].into_iter().chain(std::iter::repeat_n(1, ones)) {
-                let (mut a, mut b) = st.push_rows(d).unwrap();
-                a.iter_mut().for_each(|v| *v = next());
-                b.iter_mut().for_each(|v| *v = 0.5 * next());
-            }
-            let from: Vec<f64> = (0..n).map(|_| 0.2 * next()).collect();
-            let lo: Vec<f64> = from.iter().map(|f| f - 0.1 - 0.1 * next()).collect();
-            let hi: Vec<f64> = from.iter().map(|f| f + 0.1 + 0.1 * next()).collect();
+            let (st, from, lo, hi) = whole_arm_case(&mut next, n, 4 + case % 5);
             let mut a = SnsSolver::new(n, st.rows(), st.len());
             let mut b = SnsSolver::new(n, st.rows(), st.len()).with_f(false);
             let damping = Damping::default();

@@ -172,6 +172,27 @@ impl ObstacleField for InIndexOrder<'_> {
     }
 }
 
+/// At `q`, for every link frame of `arm`: the set's nearest obstacle to the link, checked equal
+/// to every obstacle asked in index order, then `check(frame, pose, (index, proximity))`.
+fn each_link(
+    set: &ObstacleSet,
+    arm: &ArmGeometry,
+    chain: &Chain,
+    data: &mut KinematicsData,
+    q: &[f64],
+    mut check: impl FnMut(usize, &Isometry3<f64>, (usize, LinkProximity)),
+) {
+    forward_kinematics(chain, data, q);
+    for frame in arm.frames() {
+        let id = chain.frame(&chain.frames()[frame].name).unwrap();
+        let pose = *data.frame_pose(id);
+        let fast = set.nearest_to_link(frame, &pose);
+        let plain = InIndexOrder(set).nearest_to_link(frame, &pose);
+        assert_eq!(fast, plain, "frame {frame}, q {q:?}");
+        check(frame, &pose, fast.expect("obstacles within reach"));
+    }
+}
+
 /// `ObstacleSet` asks the obstacle with the nearest bounding sphere first and skips the ones
 /// its sphere test rules out: the same obstacle (the lowest index of a tie: two balls at one
 /// place), the same points and distance as every obstacle asked in index order, and as the
@@ -207,28 +228,21 @@ fn the_nearest_obstacle_to_a_link_is_the_one_every_query_in_index_order_finds() 
         ];
         let set = ObstacleSet::new(&specs).with_arm(arm.clone());
         let q: Vec<f64> = (0..7).map(|_| 2.0 * uniform() - 1.0).collect();
-        forward_kinematics(&chain, &mut data, &q);
-        for frame in arm.frames() {
-            let id = chain.frame(&chain.frames()[frame].name).unwrap();
-            let pose = *data.frame_pose(id);
-            let fast = set.nearest_to_link(frame, &pose);
-            let plain = InIndexOrder(&set).nearest_to_link(frame, &pose);
-            assert_eq!(fast, plain, "frame {frame}, q {q:?}");
+        each_link(&set, &arm, &chain, &mut data, &q, |frame, pose, (i, lp)| {
             let unbounded = (0..set.len())
-                .filter_map(|i| Some((i, set.closest_to_link(frame, &pose, i, f64::INFINITY)?)))
+                .filter_map(|i| Some((i, set.closest_to_link(frame, pose, i, f64::INFINITY)?)))
                 .reduce(|a, b| if b.1.distance < a.1.distance { b } else { a });
-            assert_eq!(fast, unbounded, "frame {frame}, q {q:?}");
-            let (i, lp) = fast.expect("obstacles within reach");
+            assert_eq!(Some((i, lp)), unbounded, "frame {frame}, q {q:?}");
             queries += 1;
             ties += usize::from(
                 i == 0
                     && set
-                        .closest_to_link(frame, &pose, 3, f64::INFINITY)
+                        .closest_to_link(frame, pose, 3, f64::INFINITY)
                         .map(|l| l.distance)
                         == Some(lp.distance),
             );
             not_first += usize::from(i != 0);
-        }
+        });
     }
     // The tie and the other obstacles' wins are exercised.
     assert!(
@@ -274,23 +288,16 @@ fn among_many_obstacles_the_nearest_to_a_link_is_the_one_in_index_order() {
         specs.push(copy);
         let set = ObstacleSet::new(&specs).with_arm(arm.clone());
         let q: Vec<f64> = (0..7).map(|_| 2.0 * uniform() - 1.0).collect();
-        forward_kinematics(&chain, &mut data, &q);
-        for frame in arm.frames() {
-            let id = chain.frame(&chain.frames()[frame].name).unwrap();
-            let pose = *data.frame_pose(id);
-            let fast = set.nearest_to_link(frame, &pose);
-            let plain = InIndexOrder(&set).nearest_to_link(frame, &pose);
-            assert_eq!(fast, plain, "frame {frame}, q {q:?}");
-            let (i, lp) = fast.expect("obstacles within reach");
+        each_link(&set, &arm, &chain, &mut data, &q, |frame, pose, (i, lp)| {
             beyond += usize::from(i >= 8);
             ties += usize::from(
                 i == 3
                     && set
-                        .closest_to_link(frame, &pose, 12, f64::INFINITY)
+                        .closest_to_link(frame, pose, 12, f64::INFINITY)
                         .map(|l| l.distance)
                         == Some(lp.distance),
             );
-        }
+        });
     }
     assert!(
         beyond > 100 && ties > 20,
