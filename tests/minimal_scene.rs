@@ -52,6 +52,17 @@ fn the_minimal_scene_takes_the_documented_defaults() {
     );
 }
 
+/// The end-effector task's error statistic `key` (`max`, `rms`, `last`) of a summary JSON, m.
+fn end_effector_error(summary: &serde_json::Value, key: &str) -> f64 {
+    let ee = summary["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == "end_effector")
+        .unwrap();
+    ee["error"][key].as_f64().unwrap()
+}
+
 /// `tpm run scenes/minimal.toml` from an empty folder: exit 0, the log at the default output
 /// under that folder, 4000 ticks of the Rapier arm, no contact, the end-effector on the path.
 #[test]
@@ -82,13 +93,7 @@ fn the_minimal_scene_runs() {
     assert_eq!(summary["physics"], "rapier");
     assert_eq!(summary["ticks"], 4000);
     assert_eq!(summary["contacts"], 0);
-    let ee = summary["tasks"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|t| t["name"] == "end_effector")
-        .unwrap();
-    let max = ee["error"]["max"].as_f64().unwrap();
+    let max = end_effector_error(&summary, "max");
     assert!(max < 1e-3, "end-effector error {max} m");
 }
 
@@ -230,13 +235,7 @@ fn point_mass_links_run_on_the_rapier_arm() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
     assert_eq!(summary["contacts"], 0);
-    let ee = summary["tasks"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|t| t["name"] == "end_effector")
-        .unwrap();
-    let final_error = ee["error"]["last"].as_f64().unwrap();
+    let final_error = end_effector_error(&summary, "last");
     assert!(
         final_error < 5e-3,
         "end-effector error at the end {final_error} m"

@@ -1004,6 +1004,33 @@ mod tests {
         (st, from, lo, hi)
     }
 
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// `a`'s and `b`'s bounded solves of a [`whole_arm_case`] (TPM, default damping), asserted
+    /// to give the same command bit for bit: x, scales and saturations.
+    fn same_command(
+        a: &mut SnsSolver,
+        b: &mut SnsSolver,
+        (st, from, lo, hi): (&Stack, &[f64], &[f64], &[f64]),
+        case: usize,
+    ) -> (SnsSolution, SnsSolution) {
+        let damping = Damping::default();
+        let ra = a
+            .solve_from(SolverKind::Tpm, st, &damping, lo, hi, Some(from))
+            .unwrap()
+            .clone();
+        let rb = b
+            .solve_from(SolverKind::Tpm, st, &damping, lo, hi, Some(from))
+            .unwrap()
+            .clone();
+        assert_eq!(bits(ra.x()), bits(rb.x()), "case {case}");
+        assert_eq!(bits(ra.scales()), bits(rb.scales()), "case {case}");
+        assert_eq!(ra.saturated(), rb.saturated(), "case {case}");
+        (ra, rb)
+    }
+
     /// Whole-arm-shaped stacks ([`whole_arm_case`]) in tight boxes around `from`: the kept
     /// saturation sets give
     /// the result of a solver that keeps one, bit for bit (x, scales, saturations, F and task
@@ -1018,19 +1045,7 @@ mod tests {
             let (st, from, lo, hi) = whole_arm_case(&mut next, n, 4 + case % 5);
             let mut a = SnsSolver::new(n, st.rows(), st.len());
             let mut b = SnsSolver::new(n, st.rows(), st.len()).with_saturation_slots(1);
-            let damping = Damping::default();
-            let ra = a
-                .solve_from(SolverKind::Tpm, &st, &damping, &lo, &hi, Some(&from))
-                .unwrap()
-                .clone();
-            let rb = b
-                .solve_from(SolverKind::Tpm, &st, &damping, &lo, &hi, Some(&from))
-                .unwrap()
-                .clone();
-            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(ra.x()), bits(rb.x()), "case {case}");
-            assert_eq!(bits(ra.scales()), bits(rb.scales()), "case {case}");
-            assert_eq!(ra.saturated(), rb.saturated(), "case {case}");
+            let (ra, rb) = same_command(&mut a, &mut b, (&st, &from, &lo, &hi), case);
             let (fa, fb) = (a.last_solve().f().unwrap(), b.last_solve().f().unwrap());
             assert_eq!(
                 bits(fa.clone_owned().as_slice()),
@@ -1063,19 +1078,7 @@ mod tests {
             let (st, from, lo, hi) = whole_arm_case(&mut next, n, 4 + case % 5);
             let mut a = SnsSolver::new(n, st.rows(), st.len());
             let mut b = SnsSolver::new(n, st.rows(), st.len()).with_f(false);
-            let damping = Damping::default();
-            let ra = a
-                .solve_from(SolverKind::Tpm, &st, &damping, &lo, &hi, Some(&from))
-                .unwrap()
-                .clone();
-            let rb = b
-                .solve_from(SolverKind::Tpm, &st, &damping, &lo, &hi, Some(&from))
-                .unwrap()
-                .clone();
-            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(ra.x()), bits(rb.x()), "case {case}");
-            assert_eq!(bits(ra.scales()), bits(rb.scales()), "case {case}");
-            assert_eq!(ra.saturated(), rb.saturated(), "case {case}");
+            let (ra, rb) = same_command(&mut a, &mut b, (&st, &from, &lo, &hi), case);
             assert!(a.last_solve().f().is_some(), "case {case}");
             assert!(rb.solves() <= ra.solves(), "case {case}");
             with += ra.solves();
