@@ -106,6 +106,8 @@ def main():
     ap.add_argument("--package-dir", action="append", default=[])
     ap.add_argument("robots", nargs="+")
     a = ap.parse_args()
+    if not os.path.isfile(a.validator):
+        sys.exit(f"error: no MCAP validator at {a.validator}: give --validator")
     os.makedirs(a.out, exist_ok=True)
     print("| robot | chain used | outcome |")
     print("| --- | --- | --- |")
