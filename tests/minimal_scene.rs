@@ -184,6 +184,19 @@ tip_link = "tool0"
     }
     assert_eq!(report["accepted"], true, "every limit kept");
     assert_eq!(check.status.code(), Some(0));
+    // The same limits, and their source, from the scene file itself.
+    let again = Command::new(env!("CARGO_BIN_EXE_tpm"))
+        .args(["check-limits", log.to_str().unwrap(), "--json"])
+        .args(["--scene", scene.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let again: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
+    let from = again["limits"].as_str().unwrap();
+    assert!(
+        from.contains("the default 10 rad/s^2 on every joint"),
+        "{from}"
+    );
+    assert_eq!(again["joints"], report["joints"]);
 }
 
 /// Bodies with a point mass and a zero inertia, each on its own joint's axis (so the second

@@ -44,20 +44,27 @@ fn input(e: impl std::fmt::Display) -> CliError {
     CliError::input(e.to_string())
 }
 
-/// The scene's joint limits, and the q0 a run of it starts from (its own or the default).
+/// The scene's joint limits, the q0 a run of it starts from (its own or the default), and where
+/// the limits come from, for the report.
 fn limits_of(
     scene: &Scene,
     urdf: &str,
     urdf_path: &Path,
-) -> Result<(Vec<LimitValues>, Vec<f64>), CliError> {
+) -> Result<(Vec<LimitValues>, Vec<f64>, &'static str), CliError> {
     let robot = kinematics::parse_urdf(urdf)
         .map_err(|e| CliError::input(format!("{}: {e}", urdf_path.display())))?;
     let chain = sim::scene_chain(scene, &robot).map_err(input)?;
     // As a run of the scene takes them.
-    let spec = if scene.spans.limits.is_empty() {
-        sim::scene::default_limits(chain.dof())
+    let (spec, from) = if scene.spans.limits.is_empty() {
+        let spec = sim::scene::default_limits(chain.dof());
+        let from = if spec == control::LimitsSpec::lwr4() {
+            " (URDF; no [limits]: the LWR4 defaults)"
+        } else {
+            " (URDF; no [limits]: the default 10 rad/s^2 on every joint)"
+        };
+        (spec, from)
     } else {
-        scene.controller.limits.clone()
+        (scene.controller.limits.clone(), " (URDF and [limits])")
     };
     let limits = joint_limits(&chain, &spec).map_err(|e| {
         let at = scene.error_at(&scene.spans.limits, e.to_string());
@@ -68,7 +75,7 @@ fn limits_of(
     } else {
         scene.q0.clone()
     };
-    Ok((limits, q0))
+    Ok((limits, q0, from))
 }
 
 fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
@@ -87,12 +94,12 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
             let scene = Scene::load(path).map_err(input)?;
             let urdf = std::fs::read_to_string(&scene.robot_path)
                 .map_err(|e| CliError::input(format!("{}: {e}", scene.robot_path.display())))?;
-            let (limits, own_q0) = limits_of(&scene, &urdf, &scene.robot_path)?;
+            let (limits, own_q0, from) = limits_of(&scene, &urdf, &scene.robot_path)?;
             let q0 = match &logged_scene {
                 Some(s) if !s.q0.is_empty() => s.q0.clone(),
                 _ => own_q0,
             };
-            (limits, q0, format!("scene {}", path.display()))
+            (limits, q0, format!("scene {}{from}", path.display()))
         }
         (None, Some(scene)) => {
             let urdf = log.urdf.as_deref().ok_or_else(|| {
@@ -101,8 +108,12 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
                     args.log.display()
                 ))
             })?;
-            let (limits, q0) = limits_of(scene, urdf, &args.log)?;
-            (limits, q0, format!("the log's scene `{}`", scene.name))
+            let (limits, q0, from) = limits_of(scene, urdf, &args.log)?;
+            (
+                limits,
+                q0,
+                format!("the log's scene `{}`{from}", scene.name),
+            )
         }
         (None, None) => {
             return Err(CliError::input(format!(
@@ -110,19 +121,6 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
                 args.log.display()
             )));
         }
-    };
-    let scene_limits = match &args.scene {
-        Some(_) => None,
-        None => logged_scene.as_ref(),
-    };
-    what += match scene_limits {
-        Some(s) if s.spans.limits.is_empty() && limits.len() == 7 => {
-            " (URDF; no [limits]: the LWR4 defaults)"
-        }
-        Some(s) if s.spans.limits.is_empty() => {
-            " (URDF; no [limits]: the default 10 rad/s^2 on every joint)"
-        }
-        _ => " (URDF and [limits])",
     };
     if let Some(path) = &args.limits {
         let file = LimitsFile::load(path).map_err(input)?;
