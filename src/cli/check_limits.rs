@@ -56,7 +56,7 @@ fn limits_of(
     let chain = sim::scene_chain(scene, &robot).map_err(input)?;
     // As a run of the scene takes them.
     let (spec, from) = if scene.spans.limits.is_empty() {
-        let spec = sim::scene::default_limits(chain.dof());
+        let spec = control::LimitsSpec::default_for(chain.dof());
         let from = if spec == control::LimitsSpec::lwr4() {
             " (URDF; no [limits]: the LWR4 defaults)"
         } else {

@@ -18,9 +18,8 @@ use kinematics::{Chain, JointKind};
 /// on the heavier proximal joints.
 pub const LWR4_ACCELERATION: [f64; 7] = [10.0, 10.0, 10.0, 10.0, 15.0, 15.0, 15.0];
 /// The acceleration limit of every joint of an arm without seven joints whose scene gives none,
-/// rad/s^2: the lowest of [`LWR4_ACCELERATION`], below the limits the arms of this class publish
-/// or their vendors' motion planners use (the Panda's 7.5–20, UR's MoveIt configuration's 5 is
-/// lower: `scenes/ur5.toml` gives it).
+/// rad/s^2: the lowest of [`LWR4_ACCELERATION`], of the order of what arms of this class publish
+/// (the Panda's 7.5–20); UR's own MoveIt configuration uses 5, which `scenes/ur5.toml` gives.
 pub const DEFAULT_ACCELERATION: f64 = 10.0;
 
 /// Jerk limits of the LWR4 used when a 7-joint scene gives none, rad/s^3 (the Panda publishes

@@ -91,7 +91,7 @@ impl Prepared {
             scene.q0 = crate::scene::default_q0(&chain);
         }
         if scene.spans.limits.is_empty() {
-            scene.controller.limits = crate::scene::default_limits(chain.dof());
+            scene.controller.limits = control::LimitsSpec::default_for(chain.dof());
         }
         check_q0(&scene, &chain)?;
         resolve_links(&mut scene, &chain)?;

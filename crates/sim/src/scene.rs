@@ -229,14 +229,6 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
-/// The acceleration and jerk limits of a scene without `[limits]` on a chain of `dof` joints
-/// ([`LimitsSpec::default_for`]): the LWR4 defaults on a 7-joint arm, 10 rad/s^2 on every joint
-/// of any other (an arm's own limits are in its data sheet, not its URDF: give them in
-/// `[limits]`); no jerk limit. Position and velocity limits come from the URDF either way.
-pub fn default_limits(dof: usize) -> LimitsSpec {
-    LimitsSpec::default_for(dof)
-}
-
 /// The start configuration of a scene without `q0`: every joint bent away from 0 (a straight
 /// arm is singular), alternating in sign: joint i (from 0) at mid-range + (-1)^i min(0.5,
 /// range / 4) rad, inside its limits; a continuous or unlimited joint at (-1)^i 0.5 rad. The
@@ -505,7 +497,8 @@ struct ControllerFile {
 }
 
 /// `[limits]`: per-joint acceleration (rad/s^2) and jerk (rad/s^3) limits; an absent key is
-/// no limit, an absent section [`default_limits`].
+/// no limit, an absent section `LimitsSpec::default_for` of the robot's joint count (an arm's own
+/// limits are in its data sheet, not its URDF).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct LimitsSection {
