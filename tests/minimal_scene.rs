@@ -52,6 +52,20 @@ fn the_minimal_scene_takes_the_documented_defaults() {
     );
 }
 
+/// `tpm ARGS` run in `dir`, which must succeed.
+fn tpm_in(dir: &Path, args: &[&str]) {
+    let out = Command::new(env!("CARGO_BIN_EXE_tpm"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "tpm {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// The end-effector task's error statistic `key` (`max`, `rms`, `last`) of a summary JSON, m.
 fn end_effector_error(summary: &serde_json::Value, key: &str) -> f64 {
     let ee = summary["tasks"]
@@ -70,20 +84,14 @@ fn the_minimal_scene_runs() {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("minimal_scene");
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_tpm"))
-        .current_dir(&dir)
-        .args([
+    tpm_in(
+        &dir,
+        &[
             "run",
             minimal().to_str().unwrap(),
             "--summary-json",
             "s.json",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
     );
     let log = dir.join("logs/minimal.mcap");
     assert!(std::fs::metadata(&log).unwrap().len() > 0);
@@ -151,16 +159,10 @@ tip_link = "tool0"
         }
     );
     let log = dir.join("ur5.mcap");
-    let run = Command::new(env!("CARGO_BIN_EXE_tpm"))
-        .current_dir(&dir)
-        .args(["run", scene.to_str().unwrap(), "--duration", "0.3"])
-        .args(["--out", log.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    let (scene_arg, log_arg) = (scene.to_str().unwrap(), log.to_str().unwrap());
+    tpm_in(
+        &dir,
+        &["run", scene_arg, "--duration", "0.3", "--out", log_arg],
     );
     let check = Command::new(env!("CARGO_BIN_EXE_tpm"))
         .args(["check-limits", log.to_str().unwrap(), "--json"])
@@ -235,16 +237,7 @@ fn point_mass_links_run_on_the_rapier_arm() {
         ),
     )
     .unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_tpm"))
-        .current_dir(&dir)
-        .args(["run", "points.toml", "--summary-json", "s.json"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    tpm_in(&dir, &["run", "points.toml", "--summary-json", "s.json"]);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
     assert_eq!(summary["contacts"], 0);

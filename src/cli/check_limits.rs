@@ -44,27 +44,26 @@ fn input(e: impl std::fmt::Display) -> CliError {
     CliError::input(e.to_string())
 }
 
-/// The scene's joint limits, the q0 a run of it starts from (its own or the default), and where
-/// the limits come from, for the report.
+/// The scene's joint limits (as a run of it takes them), the q0 a run of it starts from (its own
+/// or the default), and where the limits come from, for the report.
 fn limits_of(
     scene: &Scene,
     urdf: &str,
     urdf_path: &Path,
-) -> Result<(Vec<LimitValues>, Vec<f64>, &'static str), CliError> {
+) -> Result<(Vec<LimitValues>, Vec<f64>, String), CliError> {
     let robot = kinematics::parse_urdf(urdf)
         .map_err(|e| CliError::input(format!("{}: {e}", urdf_path.display())))?;
     let chain = sim::scene_chain(scene, &robot).map_err(input)?;
-    // As a run of the scene takes them.
-    let (spec, from) = if scene.spans.limits.is_empty() {
-        let spec = control::LimitsSpec::default_for(chain.dof());
-        let from = if spec == control::LimitsSpec::lwr4() {
-            " (URDF; no [limits]: the LWR4 defaults)"
-        } else {
-            " (URDF; no [limits]: the default 10 rad/s^2 on every joint)"
-        };
-        (spec, from)
+    let spec = scene.limits_for(chain.dof());
+    let from = if !scene.spans.limits.is_empty() {
+        " (URDF and [limits])".to_string()
+    } else if spec == control::LimitsSpec::lwr4() {
+        " (URDF; no [limits]: the LWR4 defaults)".to_string()
     } else {
-        (scene.controller.limits.clone(), " (URDF and [limits])")
+        format!(
+            " (URDF; no [limits]: the default {} rad/s^2 on every joint)",
+            control::joint_limits::DEFAULT_ACCELERATION
+        )
     };
     let limits = joint_limits(&chain, &spec).map_err(|e| {
         let at = scene.error_at(&scene.spans.limits, e.to_string());

@@ -1032,9 +1032,8 @@ mod tests {
     }
 
     /// Whole-arm-shaped stacks ([`whole_arm_case`]) in tight boxes around `from`: the kept
-    /// saturation sets give
-    /// the result of a solver that keeps one, bit for bit (x, scales, saturations, F and task
-    /// states), in fewer factorizations.
+    /// saturation sets give the result of a solver that keeps one, bit for bit (x, scales,
+    /// saturations, F and task states), in fewer factorizations.
     #[test]
     fn kept_saturation_sets_give_the_one_slot_result_in_fewer_factorizations() {
         let mut rng = crate::bench_stacks::SplitMix(17);

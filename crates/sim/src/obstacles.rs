@@ -302,30 +302,30 @@ impl LinkParts {
             shape: shape.clone(),
             aabb,
         };
-        let mut link = match shape.as_compound() {
+        let (compound, parts) = match shape.as_compound() {
             // A leaf whose AABB meets the query's is inside every ancestor's (their AABBs are
             // the leaves' exact min/max), so a pruned traversal visits a subsequence of the
             // full one: this order.
-            Some(c) => LinkParts {
-                compound: true,
-                convex_vs_ball: false,
-                parts: c
-                    .bvh()
+            Some(c) => (
+                true,
+                c.bvh()
                     .leaves(|_: &BvhNode| true)
                     .map(|i| {
                         let (pose, s) = &c.shapes()[i as usize];
                         part(*pose, s, c.aabbs()[i as usize])
                     })
-                    .collect(),
-            },
-            None => LinkParts {
-                compound: false,
-                convex_vs_ball: false,
-                parts: vec![part(Pose::IDENTITY, shape, Aabb::new_invalid())],
-            },
+                    .collect::<Vec<_>>(),
+            ),
+            None => (
+                false,
+                vec![part(Pose::IDENTITY, shape, Aabb::new_invalid())],
+            ),
         };
-        link.convex_vs_ball = link.parts.iter().all(|p| p.convex_vs_ball);
-        link
+        LinkParts {
+            compound,
+            convex_vs_ball: parts.iter().all(|p| p.convex_vs_ball),
+            parts,
+        }
     }
 }
 

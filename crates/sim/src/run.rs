@@ -90,9 +90,7 @@ impl Prepared {
         if scene.q0.is_empty() {
             scene.q0 = crate::scene::default_q0(&chain);
         }
-        if scene.spans.limits.is_empty() {
-            scene.controller.limits = control::LimitsSpec::default_for(chain.dof());
-        }
+        scene.controller.limits = scene.limits_for(chain.dof());
         check_q0(&scene, &chain)?;
         resolve_links(&mut scene, &chain)?;
 

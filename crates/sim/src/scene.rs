@@ -497,8 +497,7 @@ struct ControllerFile {
 }
 
 /// `[limits]`: per-joint acceleration (rad/s^2) and jerk (rad/s^3) limits; an absent key is
-/// no limit, an absent section `LimitsSpec::default_for` of the robot's joint count (an arm's own
-/// limits are in its data sheet, not its URDF).
+/// no limit, an absent section the defaults for the robot's joint count ([`Scene::limits_for`]).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct LimitsSection {
@@ -833,6 +832,17 @@ impl Scene {
             e => invalid(0, 0, e.to_string()),
         })?;
         Scene::parse(path, &text)
+    }
+
+    /// The acceleration and jerk limits a run of this scene uses on a chain of `dof` joints: its
+    /// `[limits]`, or without that section [`LimitsSpec::default_for`] `dof` (an arm's own limits
+    /// are in its data sheet, not its URDF).
+    pub fn limits_for(&self, dof: usize) -> LimitsSpec {
+        if self.spans.limits.is_empty() {
+            LimitsSpec::default_for(dof)
+        } else {
+            self.controller.limits.clone()
+        }
     }
 
     /// Where `key` (a path of table keys, or array indices for `[[obstacles]]`) is written in
