@@ -601,6 +601,95 @@ pub fn initial_intersections(
     Ok(out)
 }
 
+/// The torque (N m; N for a prismatic joint) each chain joint's motor must exert to hold the
+/// physics arm still at `q` under `gravity` (m/s^2), from the masses and centres of mass the
+/// arm is built of (the URDF `<inertial>`s, fixed children folded in). The gradient of the
+/// potential energy `V(q) = -sum_b m_b g . c_b(q)`: for joint i with axis `a_i` through `o_i`,
+/// `tau_i = -a_i . sum_{b below i} (c_b - o_i) x m_b g`, or `-a_i . sum_{b below i} m_b g`
+/// for a prismatic joint. An invalid model or `q` gives the error instead.
+pub fn holding_torques(
+    robot: &Robot,
+    chain: &Chain,
+    q: &[f64],
+    gravity: [f64; 3],
+) -> Result<Vec<f64>, SimError> {
+    let (base, joints) = chain_layout(chain);
+    let model = ArmModel::new(robot, &base, &joints)?;
+    check_q(&model, q)?;
+    let mut poses = vec![Isometry3::identity(); model.bodies.len()];
+    model.body_poses(q, &mut poses);
+    let g = Vector3::from(gravity);
+    // Body b hangs below joint i exactly when b > i (a serial chain, checked by ArmModel).
+    let weights: Vec<(Point3<f64>, Vector3<f64>)> = model
+        .bodies
+        .iter()
+        .zip(&poses)
+        .map(|(b, pose)| (pose * b.com, g * b.mass))
+        .collect();
+    Ok((0..model.dof())
+        .map(|i| {
+            let j = model.joint(i);
+            let frame = poses[j.parent_body] * j.origin;
+            let (o, a) = (
+                frame.translation.vector,
+                frame.rotation * j.axis.into_inner(),
+            );
+            let below = &weights[i + 1..];
+            match j.kind {
+                JointKind::Prismatic => -a.dot(&below.iter().map(|w| w.1).sum::<Vector3<f64>>()),
+                _ => -a.dot(
+                    &below
+                        .iter()
+                        .map(|(c, w)| (c.coords - o).cross(w))
+                        .sum::<Vector3<f64>>(),
+                ),
+            }
+        })
+        .collect())
+}
+
+/// A chain joint whose URDF effort limit is below what holding the arm against gravity needs
+/// ([`holding_torques`]): the physics arm's motor saturates there and the arm sags away from
+/// the command.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct EffortShortfall {
+    /// The joint.
+    pub joint: String,
+    /// The holding torque's magnitude (N m; N for a prismatic joint).
+    pub needed: f64,
+    /// The URDF effort limit (same unit).
+    pub limit: f64,
+    /// Whether the joint is prismatic (the figures are forces).
+    pub prismatic: bool,
+}
+
+/// The chain joints that cannot hold the arm still at `q` under `gravity` within their URDF
+/// effort limit (none is unlimited, as is `effort="0"`: the physics arm's motor then has no
+/// bound), in chain order.
+pub fn effort_shortfalls(
+    robot: &Robot,
+    chain: &Chain,
+    q: &[f64],
+    gravity: [f64; 3],
+) -> Result<Vec<EffortShortfall>, SimError> {
+    let tau = holding_torques(robot, chain, q, gravity)?;
+    Ok(chain
+        .joints()
+        .iter()
+        .zip(tau)
+        .filter_map(|(j, t)| {
+            let limit = j.limit.map_or(0.0, |l| l.effort);
+            (limit > 0.0 && t.abs() > limit).then(|| EffortShortfall {
+                joint: j.name.clone(),
+                needed: t.abs(),
+                limit,
+                prismatic: j.kind == JointKind::Prismatic,
+            })
+        })
+        .collect())
+}
+
 // ---------------------------------------------------------------------------------------------
 // The world.
 
