@@ -425,3 +425,79 @@ fn an_obstacle_inside_a_mesh_link_at_t0_is_refused_and_one_pushed_in_counts_cont
         assert!(contacts >= 1, "{physics}: {stdout}");
     }
 }
+
+/// An arm whose URDF effort limit is below what holding it against gravity at q0 takes (as
+/// TALOS's left arm ships, docs/robots.md): `tpm run` warns before the run, naming the URDF,
+/// the joint's line and the two torques, and the summary reports how far the physics arm fell
+/// behind the command. With the limit as shipped there is no warning and the lag stays small.
+#[test]
+fn an_arm_too_weak_to_hold_itself_is_warned_of_and_its_lag_reported() {
+    let (robot, chain) = {
+        let robot = kinematics::load_urdf(&fixtures::lwr4_path()).unwrap();
+        let chain = kinematics::Chain::from_robot(&robot, "link_0", "flange").unwrap();
+        (robot, chain)
+    };
+    let q0 = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
+    let needed = sim::holding_torques(&robot, &chain, &q0, [0.0, 0.0, -9.81]).unwrap()[1].abs();
+    let shipped = fixtures::lwr4_urdf();
+    let marker = r#"effort="176.0""#;
+    let second = shipped.match_indices(marker).nth(1).unwrap().0;
+    let mut weak = shipped.clone();
+    weak.replace_range(
+        second..second + marker.len(),
+        &format!(r#"effort="{:.3}""#, 0.5 * needed),
+    );
+    let joint_line = shipped[..second]
+        .rfind("<joint ")
+        .map(|at| shipped[..at].matches('\n').count() + 1)
+        .unwrap();
+
+    for (name, urdf, warned) in [("shipped", &shipped, false), ("weak", &weak, true)] {
+        let path = tmp(&format!("lwr4_{name}.urdf"));
+        std::fs::write(&path, urdf).unwrap();
+        let scene = scene_file(
+            &format!("hold_{name}"),
+            &path,
+            "",
+            r#"elevation_axis = "off""#,
+        );
+        let text = std::fs::read_to_string(&scene)
+            .unwrap()
+            .replace("duration = 0.01", "duration = 0.5")
+            .replace(r#"physics = "none""#, r#"physics = "rapier""#);
+        std::fs::write(&scene, text).unwrap();
+        let json = tmp(&format!("hold_{name}.json"));
+        let out = tpm(&[
+            "run",
+            scene.to_str().unwrap(),
+            "--no-log",
+            "--summary-json",
+            json.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{stderr}");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let lag = summary["physics_lag"]["max"].as_f64().unwrap();
+        let warnings = summary["warnings"].as_array().unwrap();
+        if warned {
+            let place = format!("{}:{joint_line}:", path.display());
+            assert!(
+                stderr.contains("warning: ") && stderr.contains(&place),
+                "no located warning in {stderr}"
+            );
+            assert!(stderr.contains("joint `joint_2`"), "{stderr}");
+            assert!(
+                stderr.contains(&format!("needs {needed:.3} N m")),
+                "{stderr}"
+            );
+            assert_eq!(warnings.len(), 1, "{warnings:?}");
+            assert_eq!(summary["physics_lag"]["joint"], "joint_2");
+            assert!(lag > 0.05, "the weak arm lagged only {lag} rad");
+        } else {
+            assert!(!stderr.contains("warning"), "{stderr}");
+            assert!(warnings.is_empty(), "{warnings:?}");
+            assert!(lag < 1e-3, "the arm as shipped lagged {lag} rad");
+        }
+    }
+}

@@ -81,6 +81,9 @@ pub fn main(args: Args) -> Result<(), CliError> {
     }
     let scene = Scene::load(&args.scene).map_err(|e| CliError::input(e.to_string()))?;
     let mut prepared = Prepared::new(scene, &args.options()).map_err(prepare_error)?;
+    for w in &prepared.warnings {
+        eprintln!("warning: {w}");
+    }
 
     let stop = Stop::install();
     let terminal = std::io::stderr().is_terminal();

@@ -58,6 +58,9 @@ pub struct Prepared {
     pub output: PathBuf,
     /// Whether to write the log.
     pub record: bool,
+    /// What the user should know before the run, each located (a joint that cannot hold the
+    /// physics arm against gravity at q0: [`crate::effort_shortfalls`]).
+    pub warnings: Vec<String>,
 }
 
 impl Prepared {
@@ -151,6 +154,10 @@ impl Prepared {
                 }
                 _ => scene.error_at(&scene.spans.controller, e.to_string()),
             })?;
+        let warnings = match physics {
+            PhysicsMode::Rapier => effort_warnings(&scene, &robot, controller.chain(), &urdf_text)?,
+            PhysicsMode::None => Vec::new(),
+        };
         let output = options
             .output
             .clone()
@@ -165,6 +172,7 @@ impl Prepared {
             duration,
             output,
             record: options.record,
+            warnings,
         })
     }
 
@@ -505,6 +513,35 @@ fn locate_mass(scene: &Scene, urdf_text: &str, e: SimError) -> SimError {
 }
 
 /// `Diverged` naming `what[i]`, the first value that is not finite.
+/// One warning per chain joint whose URDF effort limit cannot hold the physics arm still at
+/// q0 under the physics' gravity, located at the joint's element.
+fn effort_warnings(
+    scene: &Scene,
+    robot: &Robot,
+    chain: &Chain,
+    urdf_text: &str,
+) -> Result<Vec<String>, SimError> {
+    let gravity = PhysicsConfig::default().gravity;
+    let short = crate::effort_shortfalls(robot, chain, &scene.q0, gravity)
+        .map_err(|e| locate_mass(scene, urdf_text, e))?;
+    Ok(short
+        .iter()
+        .map(|s| {
+            let unit = if s.prismatic { "N" } else { "N m" };
+            format!(
+                "{}: joint `{}` needs {:.3} {unit} to hold q0 against gravity, more than its \
+                 effort limit of {} {unit}: the physics arm's motor saturates and the arm sags \
+                 away from the command (see the summary's lag; raise the limit or run \
+                 --physics none)",
+                kinematics::urdf::element_place(&scene.robot_path, urdf_text, "joint", &s.joint),
+                s.joint,
+                s.needed,
+                s.limit
+            )
+        })
+        .collect())
+}
+
 fn finite(t: f64, values: &[f64], what: &str) -> Result<(), SimError> {
     match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
@@ -557,6 +594,15 @@ impl Plant {
                 q.copy_from_slice(qi);
                 qdot.copy_from_slice(vi);
             }
+        }
+    }
+
+    /// The physics arm's integrated command (its motors' position target); None without
+    /// physics.
+    fn integrated_command(&self) -> Option<&[f64]> {
+        match self {
+            Plant::Rapier(world) => Some(world.integrated_command()),
+            Plant::Ideal { .. } => None,
         }
     }
 
@@ -637,6 +683,9 @@ pub fn run(
             }
             plant.read(&mut q, &mut qdot);
             finite(t, &q, "joint position q")?;
+            if let Some(q_ref) = plant.integrated_command() {
+                summary.add_lag(t, q_ref, &q);
+            }
             obstacles.set_time(t);
             if step % divider == 0 {
                 let started = Instant::now();
@@ -693,6 +742,7 @@ pub fn run(
         wall.elapsed().as_secs_f64(),
         contacts,
         interrupted,
+        prepared.warnings.clone(),
     );
     match summary.non_finite() {
         Some((what, value)) => Err(SimError::NotFinite { what, value }),

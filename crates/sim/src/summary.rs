@@ -56,6 +56,20 @@ pub struct JointRateSummary {
     pub rms: f64,
     /// The joint's velocity limit, rad/s.
     pub limit: f64,
+    /// On the physics arm, max |q_ref - q|: how far the joint fell behind the integrated
+    /// command (rad, or m for a prismatic joint). None without physics.
+    pub lag_max: Option<f64>,
+}
+
+/// The physics arm's largest lag behind the integrated command over a run.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct PhysicsLag {
+    /// The joint.
+    pub joint: String,
+    /// max |q_ref - q| (rad, or m for a prismatic joint).
+    pub max: f64,
+    /// When (s).
+    pub time: f64,
 }
 
 /// Everything `tpm run` reports about a run.
@@ -95,6 +109,10 @@ pub struct Summary {
     pub velocity_limited_ticks: u64,
     /// Ticks at which a joint was held back from its position limit.
     pub position_limited_ticks: u64,
+    /// The physics arm's worst joint lag behind the integrated command; None without physics.
+    pub physics_lag: Option<PhysicsLag>,
+    /// What the run warned about before its start (`Prepared::warnings`).
+    pub warnings: Vec<String>,
     /// Solver time per tick, median over the run, µs (the controller's whole step; the same
     /// as `stages.controller.median_us`).
     pub controller_time_median_us: f64,
@@ -159,6 +177,8 @@ pub struct SummaryBuilder {
     reorderings: u64,
     velocity_limited_ticks: u64,
     position_limited_ticks: u64,
+    /// Time of each joint's largest lag ([`SummaryBuilder::add_lag`]).
+    lag_time: Vec<f64>,
     /// Per [`Stage`], in its order.
     stage_times: [StepTimes; 3],
 }
@@ -262,8 +282,10 @@ impl SummaryBuilder {
                     peak: 0.0,
                     rms: 0.0,
                     limit: *limit,
+                    lag_max: None,
                 })
                 .collect(),
+            lag_time: vec![0.0; joints.len()],
             reorderings: 0,
             velocity_limited_ticks: 0,
             position_limited_ticks: 0,
@@ -274,6 +296,23 @@ impl SummaryBuilder {
     /// Adds `seconds` of wall time spent in `stage` (one call). Allocates nothing.
     pub fn add_time(&mut self, stage: Stage, seconds: f64) {
         self.stage_times[stage as usize].add(seconds);
+    }
+
+    /// Adds the physics arm's positions `q` at time `t` against its integrated command
+    /// `q_ref` (the position target of its motors). Allocates nothing.
+    pub fn add_lag(&mut self, t: f64, q_ref: &[f64], q: &[f64]) {
+        for ((r, at), (a, b)) in self
+            .joint_rates
+            .iter_mut()
+            .zip(&mut self.lag_time)
+            .zip(q_ref.iter().zip(q))
+        {
+            let lag = (a - b).abs();
+            if r.lag_max.is_none_or(|m| lag > m) {
+                r.lag_max = Some(lag);
+                *at = t;
+            }
+        }
     }
 
     /// Adds one controller tick; `step_seconds` is how long the controller step took.
@@ -322,6 +361,7 @@ impl SummaryBuilder {
         wall_time: f64,
         contacts: u64,
         interrupted: bool,
+        warnings: Vec<String>,
     ) -> Summary {
         let n = self.ticks.max(1) as f64;
         for (s, sq) in self.tasks.iter_mut().zip(&self.task_sq) {
@@ -342,6 +382,19 @@ impl SummaryBuilder {
             rest_share: rest_s / wall_time.max(1e-9),
         };
         let simulated_time = self.ticks as f64 * self.dt;
+        let physics_lag = self
+            .joint_rates
+            .iter()
+            .zip(&self.lag_time)
+            .filter_map(|(r, &time)| r.lag_max.map(|max| (r, max, time)))
+            .fold(None::<PhysicsLag>, |worst, (r, max, time)| match worst {
+                Some(w) if w.max >= max => Some(w),
+                _ => Some(PhysicsLag {
+                    joint: r.joint.clone(),
+                    max,
+                    time,
+                }),
+            });
         Summary {
             scene: names[0].into(),
             solver: names[1].into(),
@@ -359,6 +412,8 @@ impl SummaryBuilder {
             contacts,
             velocity_limited_ticks: self.velocity_limited_ticks,
             position_limited_ticks: self.position_limited_ticks,
+            physics_lag,
+            warnings,
             controller_time_median_us: controller.median_us,
             stages,
         }
@@ -469,6 +524,13 @@ impl Summary {
         let _ = writeln!(s, "contacts               {}", self.contacts);
         let _ = writeln!(s, "velocity-limited ticks {}", self.velocity_limited_ticks);
         let _ = writeln!(s, "position-limited ticks {}", self.position_limited_ticks);
+        if let Some(lag) = &self.physics_lag {
+            let _ = writeln!(
+                s,
+                "physics lag max        {:.3e} ({} at {:.3} s)",
+                lag.max, lag.joint, lag.time
+            );
+        }
         let _ = writeln!(
             s,
             "\n{:<12} {:>8} {:>12} {:>10} {:>7}",
