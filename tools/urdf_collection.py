@@ -6,8 +6,9 @@ path (then the fewest prismatic ones, so a tool point wins over a finger); q0 be
 joint away from 0 (mid-range plus a quarter of the range, at most 0.5 rad, alternating in
 sign); a 5 cm circle, one lap in 8 s; a ball 1 m from the base; every controller key at its
 default (end-effector: the tip link; elevation axis: the chain's default; whole-arm control
-points). Prints a Markdown table: robot, chain used, outcome (contacts and end-effector error
-with the strict MCAP check, or the located reason tpm refused it).
+points). Prints a Markdown table: robot, chain used, outcome (contacts, end-effector error,
+the physics arm's largest lag behind the command and the strict MCAP check, with any joint tpm
+warned cannot hold the arm against gravity; or the located reason tpm refused it).
 
     python3 tools/urdf_collection.py --tpm target/release/tpm --out /tmp/collection \
         --package-dir DIR [--package-dir DIR...] LABEL=URDF [LABEL=URDF...]
@@ -15,6 +16,7 @@ with the strict MCAP check, or the located reason tpm refused it).
 import argparse
 import math
 import os
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -133,16 +135,25 @@ def main():
             reason = reason.replace(os.path.dirname(urdf), "…").replace(a.out, "…")
             print(f"| {label} | {used} | refused (exit {r.returncode}): {reason} |")
             continue
-        contacts = ee = None
+        contacts = ee = lag = None
         for line in r.stdout.splitlines():
             if line.startswith("contacts"):
                 contacts = int(line.split()[-1])
             if line.startswith("end_effector ") and "position" in line:
                 ee = float(line.split()[2])
+            if line.startswith("physics lag max"):
+                lag = float(line.split()[3])
+        warned = []
+        for line in r.stderr.splitlines():
+            m = re.search(r"joint `([^`]+)` needs ([0-9.]+) (N m|N) .* effort limit of ([0-9.e+-]+)", line)
+            if line.startswith("warning: ") and m:
+                warned.append(f"`{m[1]}` needs {float(m[2]):.1f} {m[3]} to hold q0, limit {m[4]}")
         v = subprocess.run([sys.executable, a.validator, log, "--strict", "--quiet"],
                            capture_output=True, text=True)
         check = (v.stdout.strip().splitlines() or ["?"])[-1].split(":")[0]
-        print(f"| {label} | {used} | {contacts} contacts, end-effector error max {ee * 1000:.2f} mm, MCAP {check} |")
+        note = f"; warned: {', '.join(warned)}" if warned else ""
+        print(f"| {label} | {used} | {contacts} contacts, end-effector error max {ee * 1000:.2f} mm, "
+              f"lag max {lag:.1e} rad, MCAP {check}{note} |")
         os.remove(log)
 
 
