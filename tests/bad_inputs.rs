@@ -183,7 +183,8 @@ impl Corpus {
             format!("{}:{}:", urdf_path.display(), line_of(&urdf, at)),
             expected.to_string(),
         ];
-        if !expected.contains("no positive mass") {
+        // Masses and inertias are the physics arm's: `tpm kinematics` does not read them.
+        if !expected.contains("no positive mass") && !expected.contains("negative principal") {
             self.push(&format!("{name} (kinematics)"), args, 2, needles);
         }
     }
@@ -935,14 +936,14 @@ fn urdf_cases(c: &mut Corpus) {
         "ixx=\"0.0114129\"",
         "ixx=\"-0.0114129\"",
         "-0.0114129",
-        "positive semi-definite",
+        "negative principal moment",
     );
     c.urdf(
         "urdf inertia off-diagonal too large",
         "ixx=\"0.0114129\" ixy=\"0\"",
         "ixx=\"0.0114129\" ixy=\"0.5\"",
         "ixy=\"0.5\"",
-        "positive semi-definite",
+        "negative principal moment",
     );
     c.urdf(
         "urdf zero mass on a moving link",

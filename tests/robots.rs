@@ -501,3 +501,74 @@ fn an_arm_too_weak_to_hold_itself_is_warned_of_and_its_lag_reported() {
         }
     }
 }
+
+/// An inertia with a negative principal moment (TIAGo's antennas ship one, on 1 mg placeholder
+/// links of its base) parses: on a link fixed to the arm's base, which the physics arm does not
+/// simulate, the scene runs; on a link the arm carries it is refused at that `<inertia>`'s line.
+#[test]
+fn an_impossible_inertia_is_refused_only_on_a_link_the_physics_arm_moves() {
+    let antenna = |parent: &str| {
+        fixtures::lwr4_urdf().replacen(
+            "</robot>",
+            &format!(
+                r#"  <link name="antenna">
+    <inertial>
+      <mass value="0.000001"/>
+      <inertia ixx="2.4e-8" ixy="6.1e-8" ixz="1.2e-8" iyy="2.8e-8" iyz="7.7e-9" izz="3.8e-8"/>
+    </inertial>
+  </link>
+  <joint name="antenna_joint" type="fixed">
+    <parent link="{parent}"/>
+    <child link="antenna"/>
+  </joint>
+</robot>"#
+            ),
+            1,
+        )
+    };
+    for (parent, runs) in [("link_0", true), ("link_4", false)] {
+        let urdf = antenna(parent);
+        let path = tmp(&format!("lwr4_antenna_on_{parent}.urdf"));
+        std::fs::write(&path, &urdf).unwrap();
+        let scene = scene_file(
+            &format!("antenna_{parent}"),
+            &path,
+            r#"tip_link = "flange""#,
+            "",
+        );
+        let text = std::fs::read_to_string(&scene)
+            .unwrap()
+            .replace(r#"physics = "none""#, r#"physics = "rapier""#);
+        std::fs::write(&scene, text).unwrap();
+        let out = tpm(&["run", scene.to_str().unwrap(), "--no-log"]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        if runs {
+            assert!(out.status.success(), "{parent}: {stderr}");
+        } else {
+            assert_eq!(out.status.code(), Some(2), "{parent}: {stderr}");
+            let line = urdf[..urdf.find("<inertia ixx=\"2.4e-8\"").unwrap()]
+                .matches('\n')
+                .count()
+                + 1;
+            let place = format!("{}:{line}:", path.display());
+            assert!(stderr.contains(&place), "{place} not in {stderr}");
+            assert!(stderr.contains("link `antenna`"), "{stderr}");
+            assert!(stderr.contains("negative principal moment"), "{stderr}");
+        }
+    }
+    // `tpm kinematics` does not read masses: it takes the URDF either way.
+    let path = tmp("lwr4_antenna_on_link_4.urdf");
+    let out = tpm(&[
+        "kinematics",
+        path.to_str().unwrap(),
+        "--q",
+        "0,0,0,0,0,0,0",
+        "--tip",
+        "flange",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

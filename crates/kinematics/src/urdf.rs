@@ -42,6 +42,19 @@ pub struct Inertial {
     pub inertia: Matrix3<f64>,
 }
 
+impl Inertial {
+    /// The most negative principal moment of `inertia` (kg m²), when one is below rounding
+    /// (`-1e-12` times the largest in magnitude), or not finite: no body has it. A zero
+    /// inertia (a point mass, a placeholder link) and a singular one (a thin rod's zero moment
+    /// about its axis) are positive semi-definite, as urdfdom and Pinocchio take them.
+    pub fn negative_moment(&self) -> Option<f64> {
+        let moments = self.inertia.symmetric_eigenvalues();
+        let largest = moments.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let lowest = moments.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+        (!lowest.is_finite() || lowest < -1e-12 * largest).then_some(lowest)
+    }
+}
+
 /// One `<collision>` or `<visual>` element: a shape placed at `origin` in the link frame.
 #[derive(Clone, Debug)]
 pub struct Geometry {
@@ -348,6 +361,26 @@ pub fn element_place(path: &Path, text: &str, tag: &str, name: &str) -> String {
     }
 }
 
+/// `path:line:column` of the `<inertia>` of link `link` in URDF `text` (the link's place when
+/// it has none, `path` alone when there is no such link).
+pub fn inertia_place(path: &Path, text: &str, link: &str) -> String {
+    let found = Document::parse(text).ok().and_then(|doc| {
+        let l = doc
+            .root_element()
+            .children()
+            .find(|n| n.has_tag_name("link") && n.attribute("name") == Some(link))?;
+        let at = l
+            .descendants()
+            .find(|n| n.has_tag_name("inertia"))
+            .unwrap_or(l);
+        Some(doc.text_pos_at(at.range().start))
+    });
+    match found {
+        Some(pos) => format!("{}:{}:{}", path.display(), pos.row, pos.col),
+        None => path.display().to_string(),
+    }
+}
+
 /// Reads and parses a URDF file; every error names the file.
 pub fn load_urdf(path: &Path) -> Result<Robot, UrdfError> {
     let text = crate::text::read_text(path, MAX_URDF_BYTES).map_err(|e| match e {
@@ -597,22 +630,9 @@ impl Parser<'_, '_> {
             self.number(i, "izz")?,
         ];
         let inertia = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
-        // Positive semi-definite, as urdfdom and Pinocchio take it: a zero inertia (a point
-        // mass, a placeholder link) and a singular one (a thin rod's zero moment about its
-        // axis) are URDFs that ship; a negative principal moment is no body's (rounding aside).
-        let moments = inertia.symmetric_eigenvalues();
-        let largest = moments.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        if moments
-            .iter()
-            .any(|&v| !v.is_finite() || v < -1e-12 * largest)
-        {
-            return Err(self.invalid(
-                i,
-                &format!(
-                    "a positive semi-definite inertia (no negative principal moment) for mass {mass}, found ixx {ixx} ixy {ixy} ixz {ixz} iyy {iyy} iyz {iyz} izz {izz}"
-                ),
-            ));
-        }
+        // A tensor with a negative principal moment parses (urdfdom takes it, and shipped
+        // URDFs have one on a placeholder link, as TIAGo's antennas): the physics arm refuses it
+        // only on a body it simulates ([`Inertial::negative_moment`]).
         Ok(Inertial {
             origin,
             mass,
@@ -928,7 +948,7 @@ mod tests {
     }
 
     #[test]
-    fn limits_mass_and_inertia_that_make_no_sense_are_refused_at_their_line() {
+    fn limits_and_masses_that_make_no_sense_are_refused_at_their_line_and_negative_moments_told() {
         let joint = |limit: &str| {
             two_links(&format!(
                 "  <joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/>\n    {limit}</joint>"
@@ -960,19 +980,22 @@ mod tests {
         let bad_mass = link(r#"<mass value="-1"/><inertia ixx="1" iyy="1" izz="1"/>"#);
         let err = parse_urdf(&bad_mass).unwrap_err();
         assert_eq!(err.position().map(|p| p.0), Some(3), "{err}");
-        // A negative principal moment: an off-diagonal larger than the diagonal, a negative
-        // diagonal.
-        for inertia in [
-            r#"<inertia ixx="1" ixy="2" iyy="1" izz="1"/>"#,
-            r#"<inertia ixx="-1" iyy="1" izz="1"/>"#,
+        // A negative principal moment (an off-diagonal larger than the diagonal, a negative
+        // diagonal) parses, and is told by `negative_moment`; the physics arm refuses it on a
+        // body it simulates (crates/sim, tests/bad_inputs.rs).
+        for (inertia, lowest) in [
+            (r#"<inertia ixx="1" ixy="2" iyy="1" izz="1"/>"#, -1.0),
+            (r#"<inertia ixx="-1" iyy="1" izz="1"/>"#, -1.0),
         ] {
             let text = link(&format!(r#"<mass value="2"/>{inertia}"#));
-            let err = parse_urdf(&text).unwrap_err();
+            let robot = parse_urdf(&text).unwrap_or_else(|e| panic!("{inertia}: {e}"));
+            let moment = robot.links[0].inertial.as_ref().unwrap().negative_moment();
             assert!(
-                err.to_string().contains("positive semi-definite"),
-                "{inertia}: {err}"
+                moment.is_some_and(|m| (m - lowest).abs() < 1e-12),
+                "{inertia}: {moment:?}"
             );
-            assert_eq!(err.position().map(|p| p.0), Some(3), "{err}");
+            let place = inertia_place(Path::new("r.urdf"), &text, "a");
+            assert_eq!(place, "r.urdf:3:32", "{inertia}");
         }
         // Valid URDFs as they ship (the SO-101's and TALOS's arms, finger_edu): a massless
         // placeholder, a point mass, a thin rod with no moment about its axis.
@@ -981,7 +1004,9 @@ mod tests {
             r#"<mass value="0.1"/><inertia ixx="0" iyy="0" izz="0"/>"#,
             r#"<mass value="0.03"/><inertia ixx="0.00012" iyy="0.00012" izz="0"/>"#,
         ] {
-            parse_urdf(&link(inertial)).unwrap_or_else(|e| panic!("{inertial}: {e}"));
+            let robot = parse_urdf(&link(inertial)).unwrap_or_else(|e| panic!("{inertial}: {e}"));
+            let moment = robot.links[0].inertial.as_ref().unwrap().negative_moment();
+            assert_eq!(moment, None, "{inertial}");
         }
     }
 

@@ -36,6 +36,16 @@ pub enum SimError {
         /// The link.
         link: String,
     },
+    /// A link the physics arm simulates has an inertia no body has.
+    #[error(
+        "link `{link}` has an inertia with a negative principal moment ({moment:e} kg m^2): the physics arm cannot simulate it (a body's principal moments are >= 0)"
+    )]
+    LinkInertia {
+        /// The link.
+        link: String,
+        /// Its most negative principal moment.
+        moment: f64,
+    },
     /// A command-line value (`--duration`) that cannot be run.
     #[error("{message}")]
     Argument {

@@ -327,14 +327,14 @@ impl ArmModel {
                 });
             }
             if let Some(inertial) = &link.inertial {
-                let frame = pose * inertial.origin;
-                let r = frame.rotation.to_rotation_matrix().into_inner();
-                add_mass(
-                    &mut bodies[*body],
-                    inertial.mass,
-                    frame * Point3::origin(),
-                    r * inertial.inertia * r.transpose(),
-                );
+                // The fixed base body's mass is not simulated.
+                if let Some(moment) = inertial.negative_moment().filter(|_| *body > 0) {
+                    return Err(SimError::LinkInertia {
+                        link: name.clone(),
+                        moment,
+                    });
+                }
+                add_inertial(&mut bodies[*body], pose, inertial);
             }
         }
         if let Some(k) =
@@ -374,6 +374,18 @@ impl ArmModel {
             out[i + 1] = out[j.parent_body] * j.transform(q[i]);
         }
     }
+}
+
+/// Adds a link's `<inertial>` to `b`, the link's frame at `pose` in the body frame.
+fn add_inertial(b: &mut BodyModel, pose: &Isometry3<f64>, inertial: &kinematics::Inertial) {
+    let frame = pose * inertial.origin;
+    let r = frame.rotation.to_rotation_matrix().into_inner();
+    add_mass(
+        b,
+        inertial.mass,
+        frame * Point3::origin(),
+        r * inertial.inertia * r.transpose(),
+    );
 }
 
 /// Adds a point mass `m` at `c` with inertia `inertia` (about `c`, body axes) to `b`.

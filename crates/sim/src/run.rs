@@ -499,17 +499,22 @@ fn load_robot(scene: &Scene) -> Result<(Robot, String), SimError> {
     Ok((robot, text))
 }
 
-/// A massless moving link at the scene's `robot` line and the link's line in the URDF.
+/// A massless moving link (or one whose inertia no body has) at the scene's `robot` line and
+/// the link's line (its `<inertia>`'s) in the URDF.
 fn locate_mass(scene: &Scene, urdf_text: &str, e: SimError) -> SimError {
-    match e {
-        SimError::LinkMass { ref link } => {
-            let at = kinematics::urdf::element_place(&scene.robot_path, urdf_text, "link", link);
-            scene
-                .error_at(&scene.spans.robot, format!("robot {at}: {e}"))
-                .into()
+    let path = &scene.robot_path;
+    let at = match &e {
+        SimError::LinkMass { link } => {
+            kinematics::urdf::element_place(path, urdf_text, "link", link)
         }
-        e => e,
-    }
+        SimError::LinkInertia { link, .. } => {
+            kinematics::urdf::inertia_place(path, urdf_text, link)
+        }
+        _ => return e,
+    };
+    scene
+        .error_at(&scene.spans.robot, format!("robot {at}: {e}"))
+        .into()
 }
 
 /// `Diverged` naming `what[i]`, the first value that is not finite.
