@@ -51,6 +51,8 @@ robots=(
     "TwoDofs=$r/asr_twodof_description/urdf/TwoDofs.urdf"
     "pybullet_franka_panda=$p/franka_panda/panda.urdf"
     "pybullet_xarm6=$p/xarm/xarm6_robot.urdf"
+    "tiago_no_hand=$r/tiago_description/robots/tiago_no_hand.urdf"
+    "tiago=$r/tiago_description/robots/tiago.urdf"
 )
 validator=()
 [ -z "${VALIDATOR:-}" ] || validator=(--validator "$(realpath "$VALIDATOR")")
