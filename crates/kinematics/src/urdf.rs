@@ -43,15 +43,18 @@ pub struct Inertial {
 }
 
 impl Inertial {
-    /// The most negative principal moment of `inertia` (kg m²), when one is below rounding
-    /// (`-1e-12` times the largest in magnitude), or not finite: no body has it. A zero
-    /// inertia (a point mass, a placeholder link) and a singular one (a thin rod's zero moment
-    /// about its axis) are positive semi-definite, as urdfdom and Pinocchio take them.
+    /// The most negative principal moment of `inertia` (kg m²), when one is below rounding, or
+    /// not finite: no body has it. Rounding is `1e-12` times the larger of the largest moment
+    /// and the mass times 1 m² (iCub's head ships a point mass whose only entry is
+    /// `ixz="2.40741e-35"`). A zero inertia (a point mass, a placeholder link) and a singular
+    /// one (a thin rod's zero moment about its axis) are positive semi-definite, as urdfdom and
+    /// Pinocchio take them.
     pub fn negative_moment(&self) -> Option<f64> {
         let moments = self.inertia.symmetric_eigenvalues();
         let largest = moments.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
         let lowest = moments.iter().fold(f64::INFINITY, |m, &v| m.min(v));
-        (!lowest.is_finite() || lowest < -1e-12 * largest).then_some(lowest)
+        let rounding = 1e-12 * largest.max(self.mass.abs());
+        (!lowest.is_finite() || lowest < -rounding).then_some(lowest)
     }
 }
 
@@ -997,12 +1000,14 @@ mod tests {
             let place = inertia_place(Path::new("r.urdf"), &text, "a");
             assert_eq!(place, "r.urdf:3:32", "{inertia}");
         }
-        // Valid URDFs as they ship (the SO-101's and TALOS's arms, finger_edu): a massless
-        // placeholder, a point mass, a thin rod with no moment about its axis.
+        // Valid URDFs as they ship (the SO-101's and TALOS's arms, finger_edu, iCub's head): a
+        // massless placeholder, a point mass, a thin rod with no moment about its axis, a point
+        // mass with rounding in an off-diagonal.
         for inertial in [
             r#"<mass value="0"/><inertia ixx="0" iyy="0" izz="0"/>"#,
             r#"<mass value="0.1"/><inertia ixx="0" iyy="0" izz="0"/>"#,
             r#"<mass value="0.03"/><inertia ixx="0.00012" iyy="0.00012" izz="0"/>"#,
+            r#"<mass value="1.33687"/><inertia ixx="0" ixy="0" ixz="2.40741e-35" iyy="0" iyz="0" izz="0"/>"#,
         ] {
             let robot = parse_urdf(&link(inertial)).unwrap_or_else(|e| panic!("{inertial}: {e}"));
             let moment = robot.links[0].inertial.as_ref().unwrap().negative_moment();
