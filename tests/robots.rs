@@ -429,7 +429,9 @@ fn an_obstacle_inside_a_mesh_link_at_t0_is_refused_and_one_pushed_in_counts_cont
 /// An arm whose URDF effort limit is below what holding it against gravity at q0 takes (as
 /// TALOS's left arm ships, docs/robots.md): `tpm run` warns before the run, naming the URDF,
 /// the joint's line and the two torques, and the summary reports how far the physics arm fell
-/// behind the command. With the limit as shipped there is no warning and the lag stays small.
+/// behind the command and, when the lag passed its threshold, the torque holding the arm there
+/// took against the limit. With the limit as shipped there is no warning and the lag stays
+/// small.
 #[test]
 fn an_arm_too_weak_to_hold_itself_is_warned_of_and_its_lag_reported() {
     let (robot, chain) = {
@@ -494,10 +496,20 @@ fn an_arm_too_weak_to_hold_itself_is_warned_of_and_its_lag_reported() {
             assert_eq!(warnings.len(), 1, "{warnings:?}");
             assert_eq!(summary["physics_lag"]["joint"], "joint_2");
             assert!(lag > 0.05, "the weak arm lagged only {lag} rad");
+            // The lag's onset, and its cause: the weight the motor cannot carry.
+            let onset = &summary["lag_onset"];
+            assert_eq!(onset["joint"], "joint_2", "{onset}");
+            assert!(onset["lag"].as_f64().unwrap() > onset["threshold"].as_f64().unwrap());
+            let limit = onset["effort_limit"].as_f64().unwrap();
+            assert!((limit - 0.5 * needed).abs() < 1e-3, "{onset}");
+            assert!(onset["holding_torque"].as_f64().unwrap() > limit, "{onset}");
+            let table = String::from_utf8_lossy(&out.stdout);
+            assert!(table.contains("physics lag passed"), "{table}");
         } else {
             assert!(!stderr.contains("warning"), "{stderr}");
             assert!(warnings.is_empty(), "{warnings:?}");
             assert!(lag < 1e-3, "the arm as shipped lagged {lag} rad");
+            assert!(summary["lag_onset"].is_null(), "{}", summary["lag_onset"]);
         }
     }
 }

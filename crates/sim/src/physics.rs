@@ -366,6 +366,28 @@ impl ArmModel {
             .expect("moving bodies have a joint")
     }
 
+    /// [`holding_torques`] with the body frames at `poses` ([`ArmModel::body_poses`]), into
+    /// `out` (one per joint). Allocates nothing.
+    fn holding_torques(&self, poses: &[Isometry3<f64>], g: &Vector3<f64>, out: &mut [f64]) {
+        for (i, tau) in out.iter_mut().enumerate().take(self.dof()) {
+            let j = self.joint(i);
+            let frame = poses[j.parent_body] * j.origin;
+            let (o, a) = (
+                frame.translation.vector,
+                frame.rotation * j.axis.into_inner(),
+            );
+            // Body b hangs below joint i exactly when b > i (a serial chain, checked in `new`).
+            let below = self.bodies[i + 1..].iter().zip(&poses[i + 1..]);
+            let sum = match j.kind {
+                JointKind::Prismatic => below.map(|(b, _)| g * b.mass).sum::<Vector3<f64>>(),
+                _ => below
+                    .map(|(b, pose)| ((pose * b.com).coords - o).cross(&(g * b.mass)))
+                    .sum::<Vector3<f64>>(),
+            };
+            *tau = -a.dot(&sum);
+        }
+    }
+
     /// Body frames in the world at joint positions `q` (forward kinematics of the model).
     fn body_poses(&self, q: &[f64], out: &mut [Isometry3<f64>]) {
         out[0] = Isometry3::identity();
@@ -630,34 +652,9 @@ pub fn holding_torques(
     check_q(&model, q)?;
     let mut poses = vec![Isometry3::identity(); model.bodies.len()];
     model.body_poses(q, &mut poses);
-    let g = Vector3::from(gravity);
-    // Body b hangs below joint i exactly when b > i (a serial chain, checked by ArmModel).
-    let weights: Vec<(Point3<f64>, Vector3<f64>)> = model
-        .bodies
-        .iter()
-        .zip(&poses)
-        .map(|(b, pose)| (pose * b.com, g * b.mass))
-        .collect();
-    Ok((0..model.dof())
-        .map(|i| {
-            let j = model.joint(i);
-            let frame = poses[j.parent_body] * j.origin;
-            let (o, a) = (
-                frame.translation.vector,
-                frame.rotation * j.axis.into_inner(),
-            );
-            let below = &weights[i + 1..];
-            match j.kind {
-                JointKind::Prismatic => -a.dot(&below.iter().map(|w| w.1).sum::<Vector3<f64>>()),
-                _ => -a.dot(
-                    &below
-                        .iter()
-                        .map(|(c, w)| (c.coords - o).cross(w))
-                        .sum::<Vector3<f64>>(),
-                ),
-            }
-        })
-        .collect())
+    let mut tau = vec![0.0; model.dof()];
+    model.holding_torques(&poses, &Vector3::from(gravity), &mut tau);
+    Ok(tau)
 }
 
 /// A chain joint whose URDF effort limit is below what holding the arm against gravity needs
@@ -754,6 +751,8 @@ pub struct PhysicsWorld {
     max_penetration: f64,
     /// (time, link index, obstacle index).
     first: Option<(f64, usize, usize)>,
+    /// Body frames for [`PhysicsWorld::holding_torques_now`].
+    poses: Vec<Isometry3<f64>>,
 }
 
 impl std::fmt::Debug for PhysicsWorld {
@@ -979,6 +978,7 @@ impl PhysicsWorld {
             ticks_in_contact: 0,
             max_penetration: 0.0,
             first: None,
+            poses: vec![Isometry3::identity(); model.bodies.len()],
             model,
         })
     }
@@ -1132,6 +1132,15 @@ impl PhysicsWorld {
     /// clamped to the joint limits.
     pub fn integrated_command(&self) -> &[f64] {
         &self.q_ref
+    }
+
+    /// [`holding_torques`] at the arm's joint positions now, into `out` (chain order). Allocates
+    /// nothing.
+    pub fn holding_torques_now(&mut self, out: &mut [f64]) {
+        assert_eq!(out.len(), self.joints.len());
+        self.model.body_poses(&self.q_now, &mut self.poses);
+        let g = Vector3::from(self.cfg.gravity);
+        self.model.holding_torques(&self.poses, &g, out);
     }
 
     /// The effort limit of each joint's motor (N m or N; `f64::MAX` when the URDF has none).

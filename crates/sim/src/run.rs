@@ -602,15 +602,6 @@ impl Plant {
         }
     }
 
-    /// The physics arm's integrated command (its motors' position target); None without
-    /// physics.
-    fn integrated_command(&self) -> Option<&[f64]> {
-        match self {
-            Plant::Rapier(world) => Some(world.integrated_command()),
-            Plant::Ideal { .. } => None,
-        }
-    }
-
     /// One step of `dt` under the joint-rate command.
     fn step(&mut self, cmd: &[f64], dt: f64) {
         match self {
@@ -623,6 +614,54 @@ impl Plant {
             }
         }
     }
+}
+
+/// A lag of the physics arm behind its integrated command this large (rad, or m) is reported
+/// once with the torque that holding the arm there takes (the summary's `lag_onset`): a hundred
+/// times what the shipped arms lag in a run (docs/robots.md).
+const LAG_ONSET: f64 = 1e-2;
+
+/// The holding torques when the lag passes [`LAG_ONSET`], and the effort limits.
+struct LagScratch {
+    torques: Vec<f64>,
+    efforts: Vec<f64>,
+}
+
+/// The physics arm's lag behind its integrated command at `t` into `summary`, and the first
+/// time it passes [`LAG_ONSET`], with the holding torque then. Allocates nothing.
+fn note_lag(
+    world: &mut PhysicsWorld,
+    t: f64,
+    q: &[f64],
+    chain: &Chain,
+    lag: &mut LagScratch,
+    summary: &mut SummaryBuilder,
+) {
+    let q_ref = world.integrated_command();
+    summary.add_lag(t, q_ref, q);
+    if summary.has_lag_onset() {
+        return;
+    }
+    let Some((j, worst)) = worst_lag(q_ref, q).filter(|w| w.1 > LAG_ONSET) else {
+        return;
+    };
+    world.holding_torques_now(&mut lag.torques);
+    let unit = match chain.joints()[j].kind {
+        kinematics::JointKind::Prismatic => "N",
+        _ => "N m",
+    };
+    let (holding, limit) = (lag.torques[j].abs(), lag.efforts[j]);
+    summary.set_lag_onset(t, j, worst, LAG_ONSET, holding, limit, unit);
+}
+
+/// The joint furthest behind `q_ref`, and by how much.
+fn worst_lag(q_ref: &[f64], q: &[f64]) -> Option<(usize, f64)> {
+    q_ref
+        .iter()
+        .zip(q)
+        .map(|(a, b)| (a - b).abs())
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
 }
 
 /// Each joint's name and velocity limit (infinite without one), for the summary.
@@ -664,6 +703,13 @@ pub fn run(
         check_steps(prepared.duration, dt).map_err(|message| SimError::Argument { message })?;
     let mut obstacles = ObstacleSet::new(&scene.obstacles).with_arm(prepared.arm.clone());
     let mut plant = Plant::new(prepared)?;
+    let mut lag = LagScratch {
+        torques: vec![0.0; n],
+        efforts: vec![f64::MAX; n],
+    };
+    if let Plant::Rapier(world) = &plant {
+        world.effort_limits(&mut lag.efforts);
+    }
     let joints = joint_rate_limits(prepared.controller.chain());
     let mut summary =
         SummaryBuilder::new(dt * divider as f64, prepared.controller.record(), &joints);
@@ -688,8 +734,15 @@ pub fn run(
             }
             plant.read(&mut q, &mut qdot);
             finite(t, &q, "joint position q")?;
-            if let Some(q_ref) = plant.integrated_command() {
-                summary.add_lag(t, q_ref, &q);
+            if let Plant::Rapier(world) = &mut plant {
+                note_lag(
+                    world,
+                    t,
+                    &q,
+                    prepared.controller.chain(),
+                    &mut lag,
+                    &mut summary,
+                );
             }
             obstacles.set_time(t);
             if step % divider == 0 {

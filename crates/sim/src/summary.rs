@@ -61,6 +61,27 @@ pub struct JointRateSummary {
     pub lag_max: Option<f64>,
 }
 
+/// The first time the physics arm fell behind its integrated command by more than the run's
+/// threshold, with the torque holding the arm still there takes at that joint: above the
+/// joint's effort limit, the motor cannot carry the arm's weight.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct LagOnset {
+    /// When (s).
+    pub time: f64,
+    /// The joint with the largest lag then.
+    pub joint: String,
+    /// Its lag |q_ref - q| (rad, or m for a prismatic joint).
+    pub lag: f64,
+    /// The threshold it passed.
+    pub threshold: f64,
+    /// |torque| holding the arm still at that joint (N m, or N for a prismatic joint).
+    pub holding_torque: f64,
+    /// The joint's effort limit (same unit); None when the URDF gives none.
+    pub effort_limit: Option<f64>,
+    /// "N m" or "N".
+    pub unit: &'static str,
+}
+
 /// The physics arm's largest lag behind the integrated command over a run.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct PhysicsLag {
@@ -111,6 +132,8 @@ pub struct Summary {
     pub position_limited_ticks: u64,
     /// The physics arm's worst joint lag behind the integrated command; None without physics.
     pub physics_lag: Option<PhysicsLag>,
+    /// When the lag first passed its threshold, and why (None: it never did).
+    pub lag_onset: Option<LagOnset>,
     /// What the run warned about before its start (`Prepared::warnings`).
     pub warnings: Vec<String>,
     /// Solver time per tick, median over the run, µs (the controller's whole step; the same
@@ -179,6 +202,8 @@ pub struct SummaryBuilder {
     position_limited_ticks: u64,
     /// Time of each joint's largest lag ([`SummaryBuilder::add_lag`]).
     lag_time: Vec<f64>,
+    /// [`SummaryBuilder::set_lag_onset`]'s figures, the joint by index.
+    lag_onset: Option<(f64, usize, f64, f64, f64, f64, &'static str)>,
     /// Per [`Stage`], in its order.
     stage_times: [StepTimes; 3],
 }
@@ -286,6 +311,7 @@ impl SummaryBuilder {
                 })
                 .collect(),
             lag_time: vec![0.0; joints.len()],
+            lag_onset: None,
             reorderings: 0,
             velocity_limited_ticks: 0,
             position_limited_ticks: 0,
@@ -313,6 +339,30 @@ impl SummaryBuilder {
                 *at = t;
             }
         }
+    }
+
+    /// Notes that at `t` joint `joint`'s lag `lag` passed `threshold`, where holding the arm
+    /// still takes `holding` (N m, or N) of its effort limit `limit` (`f64::MAX`: none). Only
+    /// the first call counts. Allocates nothing.
+    #[allow(clippy::too_many_arguments)]
+    pub fn set_lag_onset(
+        &mut self,
+        t: f64,
+        joint: usize,
+        lag: f64,
+        threshold: f64,
+        holding: f64,
+        limit: f64,
+        unit: &'static str,
+    ) {
+        if self.lag_onset.is_none() {
+            self.lag_onset = Some((t, joint, lag, threshold, holding, limit, unit));
+        }
+    }
+
+    /// Whether [`SummaryBuilder::set_lag_onset`] was called.
+    pub fn has_lag_onset(&self) -> bool {
+        self.lag_onset.is_some()
     }
 
     /// Adds one controller tick; `step_seconds` is how long the controller step took.
@@ -395,6 +445,17 @@ impl SummaryBuilder {
                     time,
                 }),
             });
+        let lag_onset = self.lag_onset.map(
+            |(time, j, lag, threshold, holding_torque, limit, unit)| LagOnset {
+                time,
+                joint: self.joint_rates[j].joint.clone(),
+                lag,
+                threshold,
+                holding_torque,
+                effort_limit: (limit < f64::MAX).then_some(limit),
+                unit,
+            },
+        );
         Summary {
             scene: names[0].into(),
             solver: names[1].into(),
@@ -413,6 +474,7 @@ impl SummaryBuilder {
             velocity_limited_ticks: self.velocity_limited_ticks,
             position_limited_ticks: self.position_limited_ticks,
             physics_lag,
+            lag_onset,
             warnings,
             controller_time_median_us: controller.median_us,
             stages,
@@ -452,6 +514,36 @@ impl Summary {
     /// The error statistics of task `name`; zeros when there is no such task.
     pub fn task_error(&self, name: &str) -> ErrorStats {
         self.task(name).map(|t| t.error).unwrap_or_default()
+    }
+
+    /// The physics lag's lines of [`Summary::table`].
+    fn lag_lines(&self, s: &mut String) {
+        if let Some(lag) = &self.physics_lag {
+            let _ = writeln!(
+                s,
+                "physics lag max        {:.3e} ({} at {:.3} s)",
+                lag.max, lag.joint, lag.time
+            );
+        }
+        if let Some(o) = &self.lag_onset {
+            let (h, u) = (o.holding_torque, o.unit);
+            let why = match o.effort_limit {
+                Some(l) if h > l => format!(
+                    "holding the arm there takes {h:.2} {u}, {:.0}% of its effort limit of {l} {u}",
+                    100.0 * h / l
+                ),
+                Some(l) => format!(
+                    "holding the arm there takes {h:.2} {u}, {:.1}% of its effort limit of {l} {u}: the rest is the motion's own torques, or a contact",
+                    100.0 * h / l
+                ),
+                None => format!("holding the arm there takes {h:.2} {u}; it has no effort limit"),
+            };
+            let _ = writeln!(
+                s,
+                "physics lag passed {:.0e} at {:.3} s ({}): {why}",
+                o.threshold, o.time, o.joint
+            );
+        }
     }
 
     /// The human-readable table `tpm run` prints.
@@ -524,13 +616,7 @@ impl Summary {
         let _ = writeln!(s, "contacts               {}", self.contacts);
         let _ = writeln!(s, "velocity-limited ticks {}", self.velocity_limited_ticks);
         let _ = writeln!(s, "position-limited ticks {}", self.position_limited_ticks);
-        if let Some(lag) = &self.physics_lag {
-            let _ = writeln!(
-                s,
-                "physics lag max        {:.3e} ({} at {:.3} s)",
-                lag.max, lag.joint, lag.time
-            );
-        }
+        self.lag_lines(&mut s);
         let _ = writeln!(
             s,
             "\n{:<12} {:>8} {:>12} {:>10} {:>7}",
