@@ -43,6 +43,7 @@ pub struct SnsSolution {
     scales: Vec<f64>,
     saturated: Vec<bool>,
     solves: usize,
+    warm_levels: usize,
 }
 
 impl SnsSolution {
@@ -67,6 +68,11 @@ impl SnsSolution {
     /// answered from the unbounded solve's factorization ([`SolverKind::Tpm`]) takes none.
     pub fn solves(&self) -> usize {
         self.solves
+    }
+    /// Levels this call answered from the last solve's saturations
+    /// ([`SnsSolver::with_warm_start`]); 0 with the warm start off.
+    pub fn warm_levels(&self) -> usize {
+        self.warm_levels
     }
     /// Whether any task was scaled below 1.
     pub fn scaled(&self) -> bool {
@@ -126,6 +132,15 @@ pub struct SnsSolver {
     xs: Vec<f64>,
     /// The saturated variables of a `targets` call: column offset in A and value.
     fixed_list: Vec<(usize, f64)>,
+    /// The warm start ([`SnsSolver::with_warm_start`]): on or off, the levels' stack layout of
+    /// the last solve that ran the levels (kind, rows per task; empty: nothing remembered),
+    /// per variable the level that saturated it and whether at its upper bound, and the same
+    /// for the solve running.
+    warm_on: bool,
+    warm_kind: SolverKind,
+    warm_layout: Vec<usize>,
+    warm_sat: Vec<Option<(usize, bool)>>,
+    warm_next: Vec<Option<(usize, bool)>>,
 }
 
 impl SnsSolver {
@@ -139,6 +154,7 @@ impl SnsSolver {
                 scales: Vec::with_capacity(max_tasks + 1),
                 saturated: vec![false; n],
                 solves: 0,
+                warm_levels: 0,
             },
             fixed: vec![None; n],
             level_fixed: vec![None; n],
@@ -169,6 +185,11 @@ impl SnsSolver {
             rhs: vec![0.0; max_rows + n],
             xs: vec![0.0; n],
             fixed_list: vec![(0, 0.0); n],
+            warm_on: false,
+            warm_kind: SolverKind::Tpm,
+            warm_layout: Vec::with_capacity(max_tasks + 2),
+            warm_sat: vec![None; n],
+            warm_next: vec![None; n],
         }
     }
 
@@ -205,6 +226,33 @@ impl SnsSolver {
     pub fn with_f(mut self, on: bool) -> Self {
         self.f_on = on;
         self
+    }
+
+    /// Whether a level's saturations start from those the same level ended with in the last
+    /// solve that ran the levels (default `false`: every output as without it). On, level k's
+    /// first saturation (the critical variable of the unsaturated level, as without it) also
+    /// fixes the variables that level k saturated last time and that this level's solution
+    /// puts beyond the same bound, at their new bounds; the level is taken only if it then ends
+    /// inside the box (`s_k = 1`, the loop's tests of the higher tasks' residuals and of task
+    /// k's direction passed), otherwise it runs again from its start without them. Where the
+    /// level ends with the saturations the greedy loop would have reached, the command is the
+    /// same bit for bit (a factorization depends on the set, not on the order it was found
+    /// in), in fewer factorizations. Where it ends with others, the command is in the box and
+    /// meets task k, but the lower tasks may keep less: a joint held that the greedy loop would
+    /// have left free. The memory is dropped when the levels' stack layout (tasks and rows per
+    /// task, with the appended rest task) or the solver kind changes, and by
+    /// [`SnsSolver::forget_warm_start`] (a caller that reorders tasks of the same rows).
+    /// Figures in docs/benchmarks.md ("The ninth session").
+    pub fn with_warm_start(mut self, on: bool) -> Self {
+        self.warm_on = on;
+        self
+    }
+
+    /// Drops the warm start's memory ([`SnsSolver::with_warm_start`]): for a caller whose stack
+    /// changed its tasks' order without changing its layout.
+    pub fn forget_warm_start(&mut self) {
+        self.warm_layout.clear();
+        self.warm_sat.fill(None);
     }
 
     /// Keeps `slots` saturation sets factorized (default [`SAT_SLOTS`], at least 1).
@@ -283,6 +331,7 @@ impl SnsSolver {
         self.sol.scales.resize(l, 1.0);
         self.sol.saturated.fill(false);
         self.sol.solves = 1;
+        self.sol.warm_levels = 0;
         self.fixed.fill(None);
         self.dropped[..l].fill(false);
 
@@ -395,8 +444,22 @@ impl SnsSolver {
         for held in &mut self.held[FREE..] {
             held.len = 0;
         }
+        let warm = self.warm_on && self.same_layout(kind, stack);
+        if self.warm_on {
+            if !warm {
+                self.warm_sat.fill(None);
+            }
+            self.warm_next.fill(None);
+        }
         for k in 0..l {
-            self.level(kind, stack, damping, lo, hi, k)?;
+            self.level(kind, stack, damping, lo, hi, k, warm)?;
+        }
+        if self.warm_on {
+            self.warm_kind = kind;
+            self.warm_layout.clear();
+            self.warm_layout
+                .extend((0..l).map(|i| stack.task_rows(i).len()));
+            std::mem::swap(&mut self.warm_sat, &mut self.warm_next);
         }
         if !self.f_on {
             self.last = FAST;
@@ -411,7 +474,51 @@ impl SnsSolver {
         Ok(())
     }
 
-    /// Level k of the SNS: see the module documentation.
+    /// With x_full out of the box at level k's first saturation: fixes the variables the last
+    /// solve's level k saturated that x_full puts beyond the same bound (free ones, finite
+    /// bounds, `but` excepted: the loop's own choice); whether any was.
+    fn warm_fix(&mut self, k: usize, lo: &[f64], hi: &[f64], but: usize) -> bool {
+        let mut any = false;
+        for (j, w) in self.warm_sat.iter().enumerate() {
+            if let Some((level, upper)) = *w {
+                let (bound, out) = if upper {
+                    (hi[j], self.x_full[j] > hi[j])
+                } else {
+                    (lo[j], self.x_full[j] < lo[j])
+                };
+                if level == k && j != but && out && self.fixed[j].is_none() && bound.is_finite() {
+                    self.fixed[j] = Some(bound);
+                    any = true;
+                }
+            }
+        }
+        any
+    }
+
+    /// Notes the variables level k saturated (and at which side) for the next solve.
+    fn note_warm(&mut self, k: usize, hi: &[f64]) {
+        let now = self.fixed.iter().zip(&self.level_fixed);
+        for ((next, (f, before)), h) in self.warm_next.iter_mut().zip(now).zip(hi) {
+            if let (Some(v), None) = (f, before) {
+                *next = Some((k, v == h));
+            }
+        }
+    }
+
+    /// Whether `stack` has the layout (tasks and rows per task) of the last solve's levels,
+    /// with the same solver kind.
+    fn same_layout(&self, kind: SolverKind, stack: &Stack) -> bool {
+        kind == self.warm_kind
+            && self.warm_layout.len() == stack.len()
+            && (0..stack.len()).all(|i| stack.task_rows(i).len() == self.warm_layout[i])
+    }
+
+    /// Level k of the SNS: see the module documentation. With `warm` (the warm start on and
+    /// the same layout as the last solve's levels), the level's first saturation also takes the
+    /// variables the last solve's level k saturated that are out at the same side
+    /// ([`SnsSolver::warm_fix`]); if any was taken and the level does not end inside the box
+    /// (`s_k = 1`), it is run again from its start without them.
+    #[allow(clippy::too_many_arguments)]
     fn level(
         &mut self,
         kind: SolverKind,
@@ -420,94 +527,116 @@ impl SnsSolver {
         lo: &[f64],
         hi: &[f64],
         k: usize,
+        mut warm: bool,
     ) -> Result<(), PriorityError> {
         let n = stack.n();
         self.level_fixed.copy_from_slice(&self.fixed);
-        let mut best_scale = -1.0;
         let rtol = self.rtol;
         let tol = |stack: &Stack, i: usize| RESIDUAL_ATOL + rtol * stack.task_b(i).norm();
-        // What task k can reach under the higher tasks without saturations: a saturation
-        // that leaves it short of this (rank lost among the free variables) ends the level.
-        // Solved only when task k misses its own target (it cannot do better than zero). With
-        // nothing saturated yet it is x_full itself, and with every higher task met as well,
-        // at the last level x_full is the unbounded solution (already outside the box).
-        let free = self.fixed.iter().all(Option::is_none);
-        let unbounded = free
-            && self.known_full
-            && k + 1 == stack.len()
-            && (0..k).all(|i| !self.dropped[i] && self.sol.scales[i] == 1.0);
         let mut reachable: Option<f64> = None;
-        let mut first = true;
-        loop {
-            // x_full: tasks 0..=k at their targets.
-            if std::mem::take(&mut first) && unbounded {
-                self.x_full.copy_from_slice(&self.sol.unbounded);
+        'pass: loop {
+            let mut best_scale = -1.0;
+            // What task k can reach under the higher tasks without saturations: a saturation
+            // that leaves it short of this (rank lost among the free variables) ends the level.
+            // Solved only when task k misses its own target (it cannot do better than zero). With
+            // nothing saturated yet it is x_full itself, and with every higher task met as well,
+            // at the last level x_full is the unbounded solution (already outside the box).
+            let free = self.fixed.iter().all(Option::is_none);
+            let unbounded = free
+                && self.known_full
+                && k + 1 == stack.len()
+                && (0..k).all(|i| !self.dropped[i] && self.sol.scales[i] == 1.0);
+            let mut first = true;
+            // Whether the remembered saturations were taken (at the first saturation).
+            let (mut warm_first, mut warmed) = (warm, false);
+            loop {
+                // x_full: tasks 0..=k at their targets.
+                if std::mem::take(&mut first) && unbounded {
+                    self.x_full.copy_from_slice(&self.sol.unbounded);
+                } else {
+                    self.solve_first(kind, stack, damping, k + 1, None, false)?;
+                    for j in 0..n {
+                        self.x_full[j] = self.fixed[j].unwrap_or(self.xs[j]);
+                    }
+                }
+                let rk = self.residual(stack, k, &self.x_full, 1.0);
+                if free && reachable.is_none() {
+                    reachable = Some(rk);
+                }
+                let tol_k = tol(stack, k);
+                let short = rk > tol_k
+                    && rk
+                        > tol_k
+                            + match reachable {
+                                Some(r) => r,
+                                None => {
+                                    let r = self.reachable(kind, stack, damping, k)?;
+                                    *reachable.insert(r)
+                                }
+                            };
+                let broken = short
+                    || (0..k).any(|i| {
+                        !self.dropped[i]
+                            && self.residual(stack, i, &self.x_full, self.sol.scales[i])
+                                > self.reference[i] + tol(stack, i)
+                    });
+                if broken {
+                    break;
+                }
+                if inside(&self.x_full, lo, hi) {
+                    self.sol.scales[k] = 1.0;
+                    self.x_accepted.copy_from_slice(&self.x_full);
+                    self.reference[k] = rk;
+                    if warmed {
+                        self.sol.warm_levels += 1;
+                    }
+                    break 'pass;
+                }
+                // x_a: task k held at zero; x(s) = x_a + s (x_full - x_a).
+                self.solve_first(kind, stack, damping, k + 1, Some(k), false)?;
+                for j in 0..n {
+                    self.x_a[j] = self.fixed[j].unwrap_or(self.xs[j]);
+                }
+                let (s_min, s_max, critical, worst) = self.scan(lo, hi);
+                if s_min <= s_max && s_max > best_scale {
+                    best_scale = s_max;
+                    self.best_fixed.copy_from_slice(&self.fixed);
+                    for j in 0..n {
+                        self.best_x[j] = self.x_a[j] + s_max * (self.x_full[j] - self.x_a[j]);
+                    }
+                }
+                let choice = if s_min <= s_max { critical } else { None }.or(worst);
+                match choice {
+                    Some((j, _, bound)) => {
+                        self.fixed[j] = Some(bound);
+                        if std::mem::take(&mut warm_first) {
+                            warmed = self.warm_fix(k, lo, hi, j);
+                        }
+                    }
+                    None => break,
+                }
+            }
+            if warmed {
+                self.fixed.copy_from_slice(&self.level_fixed);
+                warm = false;
+                continue;
+            }
+            if best_scale >= 0.0 {
+                self.sol.scales[k] = best_scale;
+                self.fixed.copy_from_slice(&self.best_fixed);
+                self.x_accepted.copy_from_slice(&self.best_x);
+                let x = std::mem::take(&mut self.best_x);
+                self.reference[k] = self.residual(stack, k, &x, best_scale);
+                self.best_x = x;
             } else {
-                self.solve_first(kind, stack, damping, k + 1, None, false)?;
-                for j in 0..n {
-                    self.x_full[j] = self.fixed[j].unwrap_or(self.xs[j]);
-                }
+                self.sol.scales[k] = 0.0;
+                self.dropped[k] = true;
+                self.fixed.copy_from_slice(&self.level_fixed);
             }
-            let rk = self.residual(stack, k, &self.x_full, 1.0);
-            if free && reachable.is_none() {
-                reachable = Some(rk);
-            }
-            let tol_k = tol(stack, k);
-            let short = rk > tol_k
-                && rk
-                    > tol_k
-                        + match reachable {
-                            Some(r) => r,
-                            None => {
-                                let r = self.reachable(kind, stack, damping, k)?;
-                                *reachable.insert(r)
-                            }
-                        };
-            let broken = short
-                || (0..k).any(|i| {
-                    !self.dropped[i]
-                        && self.residual(stack, i, &self.x_full, self.sol.scales[i])
-                            > self.reference[i] + tol(stack, i)
-                });
-            if broken {
-                break;
-            }
-            if inside(&self.x_full, lo, hi) {
-                self.sol.scales[k] = 1.0;
-                self.x_accepted.copy_from_slice(&self.x_full);
-                self.reference[k] = rk;
-                return Ok(());
-            }
-            // x_a: task k held at zero; x(s) = x_a + s (x_full - x_a).
-            self.solve_first(kind, stack, damping, k + 1, Some(k), false)?;
-            for j in 0..n {
-                self.x_a[j] = self.fixed[j].unwrap_or(self.xs[j]);
-            }
-            let (s_min, s_max, critical, worst) = self.scan(lo, hi);
-            if s_min <= s_max && s_max > best_scale {
-                best_scale = s_max;
-                self.best_fixed.copy_from_slice(&self.fixed);
-                for j in 0..n {
-                    self.best_x[j] = self.x_a[j] + s_max * (self.x_full[j] - self.x_a[j]);
-                }
-            }
-            let choice = if s_min <= s_max { critical } else { None }.or(worst);
-            match choice {
-                Some((j, _, bound)) => self.fixed[j] = Some(bound),
-                None => break,
-            }
+            break;
         }
-        if best_scale >= 0.0 {
-            self.sol.scales[k] = best_scale;
-            self.fixed.copy_from_slice(&self.best_fixed);
-            self.x_accepted.copy_from_slice(&self.best_x);
-            let x = std::mem::take(&mut self.best_x);
-            self.reference[k] = self.residual(stack, k, &x, best_scale);
-            self.best_x = x;
-        } else {
-            self.sol.scales[k] = 0.0;
-            self.dropped[k] = true;
-            self.fixed.copy_from_slice(&self.level_fixed);
+        if self.warm_on {
+            self.note_warm(k, hi);
         }
         Ok(())
     }
@@ -1086,6 +1215,128 @@ mod tests {
         assert!(
             without < with,
             "{without} factorizations without F, {with} with"
+        );
+    }
+
+    /// A slowly changing [`whole_arm_case`] at `t`: `base` moved `t` along `dir` (A, b and
+    /// `from`; the box keeps its widths around `from`), the targets times `gain`.
+    fn drifted(
+        base: &(Stack, Vec<f64>, Vec<f64>, Vec<f64>),
+        dir: &(Stack, Vec<f64>, Vec<f64>, Vec<f64>),
+        t: f64,
+        gain: f64,
+    ) -> (Stack, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let (st0, from0, lo0, hi0) = base;
+        let st1 = &dir.0;
+        let mut st = Stack::new(st0.n(), st0.max_rows(), st0.max_tasks());
+        for i in 0..st0.len() {
+            let a = st0.task_a(i) + st1.task_a(i) * t;
+            let b: Vec<f64> = (st0.task_b(i) + st1.task_b(i) * t)
+                .iter()
+                .map(|v| gain * v)
+                .collect();
+            st.push(a.as_view(), &b).unwrap();
+        }
+        let from: Vec<f64> = from0.iter().zip(&dir.1).map(|(f, d)| f + t * d).collect();
+        let lo = (0..from.len())
+            .map(|j| from[j] - (from0[j] - lo0[j]))
+            .collect();
+        let hi = (0..from.len())
+            .map(|j| from[j] + (hi0[j] - from0[j]))
+            .collect();
+        (st, from, lo, hi)
+    }
+
+    /// Level k's saturations as the last solve noted them (`warm_sat` after a solve).
+    fn level_set(s: &SnsSolver, k: usize) -> Vec<Option<bool>> {
+        s.warm_sat
+            .iter()
+            .map(|w| w.filter(|w| w.0 == k).map(|w| w.1))
+            .collect()
+    }
+
+    /// `||A_i x - (A_i f + s (b_i - A_i f))||`: task i's residual against its scaled target.
+    fn scaled_residual(st: &Stack, i: usize, x: &[f64], from: &[f64], s: f64) -> f64 {
+        let (a, b) = (st.task_a(i), st.task_b(i));
+        let ax = a * nalgebra::DVector::from_column_slice(x);
+        let af = a * nalgebra::DVector::from_column_slice(from);
+        (ax - (&af + (b - &af) * s)).norm()
+    }
+
+    /// Slowly changing whole-arm-shaped stacks and boxes ([`drifted`]), each solved warm and
+    /// cold (a warm-start solver whose memory is dropped before every solve, which must give the
+    /// default solver's bits and note its levels' saturations): the warm command is in the box;
+    /// up to the first level whose scale or saturations differ from the cold solve's, the two
+    /// are the same, and at that level the warm start took `s_k = 1` (no less than the cold
+    /// scale), with every task up to it no further from its scaled target than the cold
+    /// command's beyond the levels' tolerances; where no level differs, the commands are the
+    /// same bit for bit.
+    #[test]
+    fn a_warm_start_keeps_the_box_and_changes_a_solve_only_at_a_level_it_meets() {
+        let mut rng = crate::bench_stacks::SplitMix(41);
+        let mut next = move || rng.next_f64();
+        let n = 7;
+        let damping = Damping::default();
+        let (mut taken, mut differing, mut same) = (0, 0, 0);
+        for seq in 0..60 {
+            let ones = 4 + seq % 5;
+            let base = whole_arm_case(&mut next, n, ones);
+            let dir = whole_arm_case(&mut next, n, ones);
+            let (rows, tasks) = (base.0.rows(), base.0.len());
+            let mut warm = SnsSolver::new(n, rows, tasks).with_warm_start(true);
+            let mut cold = SnsSolver::new(n, rows, tasks).with_warm_start(true);
+            let mut plain = SnsSolver::new(n, rows, tasks);
+            for t in 0..40 {
+                // Targets small enough for most levels to fit with a saturation or two.
+                let (st, from, lo, hi) = drifted(&base, &dir, 0.004 * t as f64, 0.3);
+                let case = (&st, &from[..], &lo[..], &hi[..]);
+                cold.forget_warm_start();
+                let (rc, _) = same_command(&mut cold, &mut plain, case, seq);
+                assert_eq!(rc.warm_levels(), 0);
+                let rw = warm
+                    .solve_from(SolverKind::Tpm, &st, &damping, &lo, &hi, Some(&from))
+                    .unwrap()
+                    .clone();
+                taken += rw.warm_levels();
+                let x = rw.x();
+                assert!(inside(x, &lo, &hi), "seq {seq} t {t}: {x:?}");
+                // The levels: the stack's tasks, then the appended x = 0.
+                let levels = st.len() + 1;
+                let differs = (0..levels).find(|&k| {
+                    level_set(&warm, k) != level_set(&cold, k)
+                        || (k < st.len() && rw.scales()[k] != rc.scales()[k])
+                });
+                let Some(e) = differs else {
+                    assert_eq!(bits(rw.x()), bits(rc.x()), "seq {seq} t {t}");
+                    same += 1;
+                    continue;
+                };
+                differing += 1;
+                assert!(rw.warm_levels() > 0, "seq {seq} t {t}");
+                if e == st.len() {
+                    // Only the last level's (x = 0) saturations: every task's scale kept.
+                    assert_eq!(bits(rw.scales()), bits(rc.scales()), "seq {seq} t {t}");
+                    continue;
+                }
+                assert_eq!(rw.scales()[e], 1.0, "seq {seq} t {t}: level {e}");
+                for i in 0..=e {
+                    let s = rc.scales()[i];
+                    let tol =
+                        levels as f64 * (RESIDUAL_ATOL + warm.rtol * (st.task_b(i).norm() + 1.0));
+                    let (r_w, r_c) = (
+                        scaled_residual(&st, i, rw.x(), &from, s),
+                        scaled_residual(&st, i, rc.x(), &from, s),
+                    );
+                    assert!(
+                        r_w <= r_c + tol || i == e,
+                        "seq {seq} t {t}: task {i} residual {r_w} warm, {r_c} cold"
+                    );
+                }
+            }
+        }
+        assert!(
+            taken > 0 && differing > 0 && same > 0,
+            "{taken} warm levels, {differing} differing solves, {same} the same"
         );
     }
 }
