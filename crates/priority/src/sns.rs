@@ -621,24 +621,30 @@ impl SnsSolver {
                 warm = false;
                 continue;
             }
-            if best_scale >= 0.0 {
-                self.sol.scales[k] = best_scale;
-                self.fixed.copy_from_slice(&self.best_fixed);
-                self.x_accepted.copy_from_slice(&self.best_x);
-                let x = std::mem::take(&mut self.best_x);
-                self.reference[k] = self.residual(stack, k, &x, best_scale);
-                self.best_x = x;
-            } else {
-                self.sol.scales[k] = 0.0;
-                self.dropped[k] = true;
-                self.fixed.copy_from_slice(&self.level_fixed);
-            }
+            self.settle(stack, k, best_scale);
             break;
         }
         if self.warm_on {
             self.note_warm(k, hi);
         }
         Ok(())
+    }
+
+    /// Level k ended outside the box: the best scaled solution noted (`best_scale >= 0`), or
+    /// task k dropped with the level's start kept.
+    fn settle(&mut self, stack: &Stack, k: usize, best_scale: f64) {
+        if best_scale >= 0.0 {
+            self.sol.scales[k] = best_scale;
+            self.fixed.copy_from_slice(&self.best_fixed);
+            self.x_accepted.copy_from_slice(&self.best_x);
+            let x = std::mem::take(&mut self.best_x);
+            self.reference[k] = self.residual(stack, k, &x, best_scale);
+            self.best_x = x;
+        } else {
+            self.sol.scales[k] = 0.0;
+            self.dropped[k] = true;
+            self.fixed.copy_from_slice(&self.level_fixed);
+        }
     }
 
     /// Along `x(s) = x_a + s (x_full - x_a)`, over the free variables: the range `[s_min,
