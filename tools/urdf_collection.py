@@ -8,7 +8,8 @@ sign); a 5 cm circle, one lap in 8 s; a ball 1 m from the base; every controller
 default (end-effector: the tip link; elevation axis: the chain's default; whole-arm control
 points). Prints a Markdown table: robot, chain used, outcome (contacts, end-effector error,
 the physics arm's largest lag behind the command and the strict MCAP check, with any joint tpm
-warned cannot hold the arm against gravity; or the located reason tpm refused it).
+warned cannot hold the arm against gravity and when the lag passed 1e-2 rad, with the share of
+the effort limit holding the arm took there; or the located reason tpm refused it).
 
     python3 tools/urdf_collection.py --tpm target/release/tpm --out /tmp/collection \
         --package-dir DIR [--package-dir DIR...] LABEL=URDF [LABEL=URDF...]
@@ -135,7 +136,7 @@ def main():
             reason = reason.replace(os.path.dirname(urdf), "…").replace(a.out, "…")
             print(f"| {label} | {used} | refused (exit {r.returncode}): {reason} |")
             continue
-        contacts = ee = lag = None
+        contacts = ee = lag = onset = None
         for line in r.stdout.splitlines():
             if line.startswith("contacts"):
                 contacts = int(line.split()[-1])
@@ -143,6 +144,10 @@ def main():
                 ee = float(line.split()[2])
             if line.startswith("physics lag max"):
                 lag = float(line.split()[3])
+            m = re.match(r"physics lag passed (\S+) at (\S+) s \((\S+)\): holding the arm there "
+                         r"takes \S+ \S+( m)?, (\S+)% of its effort limit", line)
+            if m:
+                onset = f"lag passed {m[1]} at {m[2]} s on `{m[3]}`, holding it {m[5]}% of its effort"
         warned = []
         for line in r.stderr.splitlines():
             m = re.search(r"joint `([^`]+)` needs ([0-9.]+) (N m|N) .* effort limit of ([0-9.e+-]+)", line)
@@ -152,6 +157,7 @@ def main():
                            capture_output=True, text=True)
         check = (v.stdout.strip().splitlines() or ["?"])[-1].split(":")[0]
         note = f"; warned: {', '.join(warned)}" if warned else ""
+        note += f"; {onset}" if onset else ""
         print(f"| {label} | {used} | {contacts} contacts, end-effector error max {ee * 1000:.2f} mm, "
               f"lag max {lag:.1e} rad, MCAP {check}{note} |")
         os.remove(log)

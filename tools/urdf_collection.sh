@@ -53,6 +53,10 @@ robots=(
     "pybullet_xarm6=$p/xarm/xarm6_robot.urdf"
     "tiago_no_hand=$r/tiago_description/robots/tiago_no_hand.urdf"
     "tiago=$r/tiago_description/robots/tiago.urdf"
+    "baxter=$r/baxter_description/urdf/baxter.urdf"
+    "pr2=$r/pr2_description/urdf/pr2.urdf"
+    "romeo_small=$r/romeo_description/urdf/romeo_small.urdf"
+    "icub_reduced=$r/icub_description/robots/icub_reduced.urdf"
 )
 validator=()
 [ -z "${VALIDATOR:-}" ] || validator=(--validator "$(realpath "$VALIDATOR")")
