@@ -17,4 +17,6 @@ pub use physics::{
 };
 pub use run::{Prepared, RunOptions, START_OFFSET_NS, run, scene_chain, whole_arm_points};
 pub use scene::{ElevationAxis, LimitsFile, PhysicsMode, Scene, SceneError};
-pub use summary::{Stage, StageTime, StageTimes, Summary, SummaryBuilder};
+pub use summary::{
+    LagOnset, LagOnsetAt, PhysicsLag, Stage, StageTime, StageTimes, Summary, SummaryBuilder,
+};

@@ -5,7 +5,7 @@ use crate::error::SimError;
 use crate::obstacles::ObstacleSet;
 use crate::physics::{ArmGeometry, PhysicsConfig, PhysicsWorld, initial_intersections};
 use crate::scene::{ElevationAxis, PhysicsMode, Scene, SceneError, check_steps, num};
-use crate::summary::{Stage, Summary, SummaryBuilder};
+use crate::summary::{LagOnsetAt, Stage, Summary, SummaryBuilder};
 use control::{Controller, ObstacleField, Policy, TaskSpec, TickFrame, TickSink, Trajectory};
 use kinematics::{Chain, Robot, point_world};
 use nalgebra::{Isometry3, Vector3};
@@ -517,7 +517,6 @@ fn locate_mass(scene: &Scene, urdf_text: &str, e: SimError) -> SimError {
         .into()
 }
 
-/// `Diverged` naming `what[i]`, the first value that is not finite.
 /// One warning per chain joint whose URDF effort limit cannot hold the physics arm still at
 /// q0 under the physics' gravity, located at the joint's element.
 fn effort_warnings(
@@ -547,6 +546,7 @@ fn effort_warnings(
         .collect())
 }
 
+/// `Diverged` naming `what[i]`, the first value that is not finite.
 fn finite(t: f64, values: &[f64], what: &str) -> Result<(), SimError> {
     match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
@@ -650,8 +650,15 @@ fn note_lag(
         kinematics::JointKind::Prismatic => "N",
         _ => "N m",
     };
-    let (holding, limit) = (lag.torques[j].abs(), lag.efforts[j]);
-    summary.set_lag_onset(t, j, worst, LAG_ONSET, holding, limit, unit);
+    summary.set_lag_onset(LagOnsetAt {
+        time: t,
+        joint: j,
+        lag: worst,
+        threshold: LAG_ONSET,
+        holding_torque: lag.torques[j].abs(),
+        effort_limit: lag.efforts[j],
+        unit,
+    });
 }
 
 /// The joint furthest behind `q_ref`, and by how much.

@@ -82,6 +82,26 @@ pub struct LagOnset {
     pub unit: &'static str,
 }
 
+/// [`LagOnset`] as the run loop notes it ([`SummaryBuilder::set_lag_onset`]): the joint by its
+/// chain index, `effort_limit` `f64::MAX` when there is none.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LagOnsetAt {
+    /// When (s).
+    pub time: f64,
+    /// The joint's chain index.
+    pub joint: usize,
+    /// Its lag.
+    pub lag: f64,
+    /// The threshold it passed.
+    pub threshold: f64,
+    /// |torque| holding the arm still at that joint.
+    pub holding_torque: f64,
+    /// The joint's effort limit.
+    pub effort_limit: f64,
+    /// "N m" or "N".
+    pub unit: &'static str,
+}
+
 /// The physics arm's largest lag behind the integrated command over a run.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct PhysicsLag {
@@ -202,8 +222,8 @@ pub struct SummaryBuilder {
     position_limited_ticks: u64,
     /// Time of each joint's largest lag ([`SummaryBuilder::add_lag`]).
     lag_time: Vec<f64>,
-    /// [`SummaryBuilder::set_lag_onset`]'s figures, the joint by index.
-    lag_onset: Option<(f64, usize, f64, f64, f64, f64, &'static str)>,
+    /// [`SummaryBuilder::set_lag_onset`]'s figures.
+    lag_onset: Option<LagOnsetAt>,
     /// Per [`Stage`], in its order.
     stage_times: [StepTimes; 3],
 }
@@ -341,23 +361,9 @@ impl SummaryBuilder {
         }
     }
 
-    /// Notes that at `t` joint `joint`'s lag `lag` passed `threshold`, where holding the arm
-    /// still takes `holding` (N m, or N) of its effort limit `limit` (`f64::MAX`: none). Only
-    /// the first call counts. Allocates nothing.
-    #[allow(clippy::too_many_arguments)]
-    pub fn set_lag_onset(
-        &mut self,
-        t: f64,
-        joint: usize,
-        lag: f64,
-        threshold: f64,
-        holding: f64,
-        limit: f64,
-        unit: &'static str,
-    ) {
-        if self.lag_onset.is_none() {
-            self.lag_onset = Some((t, joint, lag, threshold, holding, limit, unit));
-        }
+    /// Notes the lag's onset; only the first call counts. Allocates nothing.
+    pub fn set_lag_onset(&mut self, at: LagOnsetAt) {
+        self.lag_onset.get_or_insert(at);
     }
 
     /// Whether [`SummaryBuilder::set_lag_onset`] was called.
@@ -445,17 +451,15 @@ impl SummaryBuilder {
                     time,
                 }),
             });
-        let lag_onset = self.lag_onset.map(
-            |(time, j, lag, threshold, holding_torque, limit, unit)| LagOnset {
-                time,
-                joint: self.joint_rates[j].joint.clone(),
-                lag,
-                threshold,
-                holding_torque,
-                effort_limit: (limit < f64::MAX).then_some(limit),
-                unit,
-            },
-        );
+        let lag_onset = self.lag_onset.map(|o| LagOnset {
+            time: o.time,
+            joint: self.joint_rates[o.joint].joint.clone(),
+            lag: o.lag,
+            threshold: o.threshold,
+            holding_torque: o.holding_torque,
+            effort_limit: (o.effort_limit < f64::MAX).then_some(o.effort_limit),
+            unit: o.unit,
+        });
         Summary {
             scene: names[0].into(),
             solver: names[1].into(),
