@@ -6,6 +6,7 @@ timing.csv in the same order, every scene file present, and the summary's run co
 """
 
 import csv
+import math
 import pathlib
 import sys
 
@@ -23,7 +24,8 @@ COLUMNS = [
     ("elevation_error_final", FLOAT), ("reorderings", INT), ("peak_joint_rate", FLOAT),
     ("peak_joint_rate_ratio", FLOAT), ("peak_joint_acceleration", FLOAT),
     ("min_velocity_scale", FLOAT), ("velocity_limited_ticks", INT),
-    ("position_limited_ticks", INT), ("ticks", INT), ("simulated_time", FLOAT),
+    ("position_limited_ticks", INT), ("physics_lag_max", FLOAT), ("ticks", INT),
+    ("simulated_time", FLOAT),
 ]
 
 
@@ -46,6 +48,9 @@ def check(out: pathlib.Path) -> str | None:
             return f"row {r['index']} {r['setting']}: collision_free disagrees with contacts"
         if r["status"] == "ok" and not (0 <= r["ee_error_rms"] <= r["ee_error_max"] + 1e-12):
             return f"row {r['index']} {r['setting']}: RMS error above the maximum"
+        lag = r["physics_lag_max"]
+        if r["status"] == "ok" and not (lag is None or math.isnan(lag) or lag >= 0):
+            return f"row {r['index']} {r['setting']}: physics lag {lag}"
     summary = (out / "summary.md").read_text()
     if f"{len(rows)} of {len(rows)} runs finished" not in summary:
         return "summary.md does not count the rows"

@@ -340,6 +340,7 @@ fn blank_row(drawn: &Drawn, setting_index: usize, label: &str) -> Row {
         min_velocity_scale: f64::NAN,
         velocity_limited_ticks: 0,
         position_limited_ticks: 0,
+        physics_lag_max: f64::NAN,
         ticks: 0,
         simulated_time: 0.0,
     }
@@ -382,6 +383,7 @@ fn fill_row(row: &mut Row, s: &sim::Summary, t: &TickStats) {
     row.min_velocity_scale = t.min_scale;
     row.velocity_limited_ticks = s.velocity_limited_ticks as i64;
     row.position_limited_ticks = s.position_limited_ticks as i64;
+    row.physics_lag_max = s.physics_lag.as_ref().map_or(f64::NAN, |l| l.max);
     row.ticks = s.ticks as i64;
     row.simulated_time = s.simulated_time;
 }

@@ -119,6 +119,9 @@ pub struct Row {
     pub velocity_limited_ticks: i64,
     /// Ticks at which a joint was held back from its position limit.
     pub position_limited_ticks: i64,
+    /// max_j max_t |q_ref_j - q_j|: how far the physics arm fell behind its integrated
+    /// command, rad (NaN with `physics = "none"`).
+    pub physics_lag_max: f64,
     /// Controller ticks run.
     pub ticks: i64,
     /// Simulated time reached, s.
@@ -190,6 +193,7 @@ columns! {
     min_velocity_scale: Float,
     velocity_limited_ticks: Int,
     position_limited_ticks: Int,
+    physics_lag_max: Float,
     ticks: Int,
     simulated_time: Float,
 }
@@ -434,6 +438,7 @@ mod tests {
             min_velocity_scale: 1.0,
             velocity_limited_ticks: 0,
             position_limited_ticks: 7,
+            physics_lag_max: 2.5e-4,
             ticks: 9000,
             simulated_time: 9.0,
         }
