@@ -13,7 +13,7 @@ pub use error::SimError;
 pub use obstacles::{Motion, ObstacleSet, ObstacleShape, ObstacleSpec, validate_obstacles};
 pub use physics::{
     ArmGeometry, ContactStats, EffortShortfall, MotorMode, PhysicsConfig, PhysicsWorld,
-    effort_shortfalls, holding_torques, initial_intersections,
+    effort_shortfalls, effort_unit, holding_torques, initial_intersections,
 };
 pub use run::{Prepared, RunOptions, START_OFFSET_NS, run, scene_chain, whole_arm_points};
 pub use scene::{ElevationAxis, LimitsFile, PhysicsMode, Scene, SceneError};

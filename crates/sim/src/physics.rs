@@ -669,8 +669,25 @@ pub struct EffortShortfall {
     pub needed: f64,
     /// The URDF effort limit (same unit).
     pub limit: f64,
-    /// Whether the joint is prismatic (the figures are forces).
-    pub prismatic: bool,
+    /// The figures' unit ([`effort_unit`]).
+    pub unit: &'static str,
+}
+
+/// The bound of a joint motor's effort: the URDF `effort`, none (`f64::MAX`) without a
+/// `<limit>` or with `effort="0"`.
+fn motor_max_force(limit: Option<Limit>) -> f64 {
+    limit.map_or(
+        f64::MAX,
+        |l| if l.effort > 0.0 { l.effort } else { f64::MAX },
+    )
+}
+
+/// The unit of a joint's effort: "N" for a prismatic joint, "N m" for a rotating one.
+pub fn effort_unit(kind: JointKind) -> &'static str {
+    match kind {
+        JointKind::Prismatic => "N",
+        _ => "N m",
+    }
 }
 
 /// The chain joints that cannot hold the arm still at `q` under `gravity` within their URDF
@@ -688,12 +705,12 @@ pub fn effort_shortfalls(
         .iter()
         .zip(tau)
         .filter_map(|(j, t)| {
-            let limit = j.limit.map_or(0.0, |l| l.effort);
-            (limit > 0.0 && t.abs() > limit).then(|| EffortShortfall {
+            let limit = motor_max_force(j.limit);
+            (limit < f64::MAX && t.abs() > limit).then(|| EffortShortfall {
                 joint: j.name.clone(),
                 needed: t.abs(),
                 limit,
-                prismatic: j.kind == JointKind::Prismatic,
+                unit: effort_unit(j.kind),
             })
         })
         .collect())
@@ -823,10 +840,7 @@ fn insert_joints(
             _ => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
         };
         let (lower, upper) = j.bounds();
-        let max_force = j.limit.map_or(
-            f64::MAX,
-            |l| if l.effort > 0.0 { l.effort } else { f64::MAX },
-        );
+        let max_force = motor_max_force(j.limit);
         let mut data = GenericJoint::new(locked);
         data.set_local_frame1(iso_to_pose(&j.origin) * axis_frame)
             .set_local_frame2(axis_frame)

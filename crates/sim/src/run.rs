@@ -531,7 +531,7 @@ fn effort_warnings(
     Ok(short
         .iter()
         .map(|s| {
-            let unit = if s.prismatic { "N" } else { "N m" };
+            let unit = s.unit;
             format!(
                 "{}: joint `{}` needs {:.3} {unit} to hold q0 against gravity, more than its \
                  effort limit of {} {unit}: the physics arm's motor saturates and the arm sags \
@@ -646,10 +646,7 @@ fn note_lag(
         return;
     };
     world.holding_torques_now(&mut lag.torques);
-    let unit = match chain.joints()[j].kind {
-        kinematics::JointKind::Prismatic => "N",
-        _ => "N m",
-    };
+    let unit = crate::physics::effort_unit(chain.joints()[j].kind);
     summary.set_lag_onset(LagOnsetAt {
         time: t,
         joint: j,
