@@ -12,7 +12,7 @@ pub use control::{TickFrame, TickSink};
 pub use error::SimError;
 pub use obstacles::{Motion, ObstacleSet, ObstacleShape, ObstacleSpec, validate_obstacles};
 pub use physics::{
-    ArmGeometry, ContactStats, EffortShortfall, MotorMode, PhysicsConfig, PhysicsWorld,
+    ArmGeometry, ArmModel, ContactStats, EffortShortfall, MotorMode, PhysicsConfig, PhysicsWorld,
     effort_shortfalls, effort_unit, holding_torques, initial_intersections,
 };
 pub use run::{Prepared, RunOptions, START_OFFSET_NS, run, scene_chain, whole_arm_points};

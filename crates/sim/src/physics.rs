@@ -216,12 +216,23 @@ struct BodyModel {
     inertia: Matrix3<f64>,
 }
 
+/// The physics arm as the URDF and the chain make it: one body per moving chain joint (the
+/// links fixed below it and the branches off the chain held at rest folded in), their masses,
+/// centres of mass and inertias, and their collision shapes (a mesh as its convex hull, or a
+/// convex decomposition where the hull is too coarse: [`COARSE_HULL`]). Building it is the
+/// costly part of a run's start-up on a mesh arm (the decompositions), so it is built once
+/// ([`ArmModel::new`]) and shared by [`PhysicsWorld::with_model`], [`ArmGeometry::of`],
+/// [`ArmModel::intersections`], [`ArmModel::holding_torques`] and
+/// [`ArmModel::effort_shortfalls`]; a clone shares the shapes.
 #[derive(Clone, Debug)]
-struct ArmModel {
+pub struct ArmModel {
     bodies: Vec<BodyModel>,
     /// Every URDF link simulated: name, body, pose in the body frame.
     links: Vec<(String, usize, Isometry3<f64>)>,
     collisions: Vec<CollisionModel>,
+    /// The chain's base link and moving joints ([`chain_layout`]) the model was built for.
+    base: String,
+    chain_joints: Vec<String>,
 }
 
 /// The chain's base link (its first frame) and moving joints in chain order.
@@ -237,7 +248,30 @@ fn chain_layout(chain: &Chain) -> (String, Vec<String>) {
 }
 
 impl ArmModel {
-    fn new(robot: &Robot, base: &str, chain_joints: &[String]) -> Result<Self, SimError> {
+    /// The arm of `robot` along `chain` (meshes must have been loaded). Errors: a chain the
+    /// URDF tree does not hold as a serial chain, a mesh that was not loaded or is flat, a moving
+    /// link without mass or with a negative principal moment of inertia.
+    pub fn new(robot: &Robot, chain: &Chain) -> Result<Self, SimError> {
+        let (base, joints) = chain_layout(chain);
+        Self::build(robot, &base, &joints)
+    }
+
+    /// The model for `chain`, or the error that it was built for another chain.
+    fn for_chain(&self, chain: &Chain) -> Result<&Self, SimError> {
+        let (base, joints) = chain_layout(chain);
+        if base == self.base && joints == self.chain_joints {
+            Ok(self)
+        } else {
+            Err(SimError::ArmModel {
+                reason: format!(
+                    "the arm model was built for the chain from `{}` over {:?}, not from `{base}` over {joints:?}",
+                    self.base, self.chain_joints
+                ),
+            })
+        }
+    }
+
+    fn build(robot: &Robot, base: &str, chain_joints: &[String]) -> Result<Self, SimError> {
         if robot.link(base).is_none() {
             return Err(SimError::ArmModel {
                 reason: format!("base link `{base}` is not in the URDF"),
@@ -352,6 +386,8 @@ impl ArmModel {
             bodies,
             links,
             collisions,
+            base: base.to_string(),
+            chain_joints: chain_joints.to_vec(),
         })
     }
 
@@ -366,9 +402,9 @@ impl ArmModel {
             .expect("moving bodies have a joint")
     }
 
-    /// [`holding_torques`] with the body frames at `poses` ([`ArmModel::body_poses`]), into
-    /// `out` (one per joint). Allocates nothing.
-    fn holding_torques(&self, poses: &[Isometry3<f64>], g: &Vector3<f64>, out: &mut [f64]) {
+    /// [`ArmModel::holding_torques`] with the body frames at `poses` ([`ArmModel::body_poses`]),
+    /// into `out` (one per joint). Allocates nothing.
+    fn holding_torques_into(&self, poses: &[Isometry3<f64>], g: &Vector3<f64>, out: &mut [f64]) {
         for (i, tau) in out.iter_mut().enumerate().take(self.dof()) {
             let j = self.joint(i);
             let frame = poses[j.parent_body] * j.origin;
@@ -395,6 +431,71 @@ impl ArmModel {
             let j = self.joint(i);
             out[i + 1] = out[j.parent_body] * j.transform(q[i]);
         }
+    }
+
+    /// Links whose collision shapes intersect an obstacle at joint positions `q0`, as (link,
+    /// obstacle) pairs; a scene with any is invalid. Meshes count as their convex hulls (or
+    /// decompositions). A `q0` of the wrong length, not finite or outside the limits gives the
+    /// error instead.
+    pub fn intersections(
+        &self,
+        q0: &[f64],
+        obstacles: &[ObstacleSpec],
+    ) -> Result<Vec<(String, String)>, SimError> {
+        check_q(self, q0)?;
+        let mut poses = vec![Isometry3::identity(); self.bodies.len()];
+        self.body_poses(q0, &mut poses);
+        let mut out: Vec<(String, String)> = Vec::new();
+        for o in obstacles {
+            let (oshape, olocal) = o.shape.to_parry();
+            let opose = iso_to_pose(&o.pose_at(0.0)) * olocal;
+            for c in &self.collisions {
+                let (link, body, _) = &self.links[c.link];
+                let pose = iso_to_pose(&poses[*body]) * c.origin;
+                let hit = intersection_test(&pose, &*c.shape, &opose, &*oshape)
+                    .map(|r| r.intersecting)
+                    .unwrap_or(false);
+                if hit && !out.iter().any(|(l, n)| l == link && *n == o.name) {
+                    out.push((link.clone(), o.name.clone()));
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// The torque (N m; N for a prismatic joint) each chain joint's motor must exert to hold
+    /// the arm still at `q` under `gravity` (m/s^2): see [`holding_torques`]. A `q` of the wrong
+    /// length, not finite or outside the limits gives the error instead.
+    pub fn holding_torques(&self, q: &[f64], gravity: [f64; 3]) -> Result<Vec<f64>, SimError> {
+        check_q(self, q)?;
+        let mut poses = vec![Isometry3::identity(); self.bodies.len()];
+        self.body_poses(q, &mut poses);
+        let mut tau = vec![0.0; self.dof()];
+        self.holding_torques_into(&poses, &Vector3::from(gravity), &mut tau);
+        Ok(tau)
+    }
+
+    /// The chain joints that cannot hold the arm still at `q` under `gravity` within their URDF
+    /// effort limit: see [`effort_shortfalls`].
+    pub fn effort_shortfalls(
+        &self,
+        q: &[f64],
+        gravity: [f64; 3],
+    ) -> Result<Vec<EffortShortfall>, SimError> {
+        let tau = self.holding_torques(q, gravity)?;
+        Ok((0..self.dof())
+            .map(|i| self.joint(i))
+            .zip(tau)
+            .filter_map(|(j, t)| {
+                let limit = motor_max_force(j.limit);
+                (limit < f64::MAX && t.abs() > limit).then(|| EffortShortfall {
+                    joint: j.name.clone(),
+                    needed: t.abs(),
+                    limit,
+                    unit: effort_unit(j.kind),
+                })
+            })
+            .collect())
     }
 }
 
@@ -567,10 +668,15 @@ impl std::fmt::Debug for ArmGeometry {
 }
 
 impl ArmGeometry {
-    /// The arm of `robot` along `chain` (meshes must have been loaded).
+    /// The arm of `robot` along `chain` (meshes must have been loaded): [`ArmGeometry::of`] a
+    /// model built for it.
     pub fn new(robot: &Robot, chain: &Chain) -> Result<Self, SimError> {
-        let (base, joints) = chain_layout(chain);
-        let model = ArmModel::new(robot, &base, &joints)?;
+        Self::of(&ArmModel::new(robot, chain)?, chain)
+    }
+
+    /// The link shapes of `model` (built for `chain`: else the error), sharing its shapes.
+    pub fn of(model: &ArmModel, chain: &Chain) -> Result<Self, SimError> {
+        let model = model.for_chain(chain)?;
         let mut links = vec![None; chain.frames().len()];
         for (k, joint) in chain.joints().iter().enumerate() {
             let frame = chain
@@ -604,35 +710,15 @@ impl ArmGeometry {
 }
 
 /// Arm links whose collision shapes intersect an obstacle at joint positions `q0`, as
-/// (link, obstacle) pairs; a scene with any is invalid. Meshes count as their convex hulls. An invalid
-/// model or `q0` gives the error instead.
+/// (link, obstacle) pairs; a scene with any is invalid ([`ArmModel::intersections`] of a model
+/// built for `chain`). An invalid model or `q0` gives the error instead.
 pub fn initial_intersections(
     robot: &Robot,
     chain: &Chain,
     q0: &[f64],
     obstacles: &[ObstacleSpec],
 ) -> Result<Vec<(String, String)>, SimError> {
-    let (base, joints) = chain_layout(chain);
-    let model = ArmModel::new(robot, &base, &joints)?;
-    check_q(&model, q0)?;
-    let mut poses = vec![Isometry3::identity(); model.bodies.len()];
-    model.body_poses(q0, &mut poses);
-    let mut out: Vec<(String, String)> = Vec::new();
-    for o in obstacles {
-        let (oshape, olocal) = o.shape.to_parry();
-        let opose = iso_to_pose(&o.pose_at(0.0)) * olocal;
-        for c in &model.collisions {
-            let (link, body, _) = &model.links[c.link];
-            let pose = iso_to_pose(&poses[*body]) * c.origin;
-            let hit = intersection_test(&pose, &*c.shape, &opose, &*oshape)
-                .map(|r| r.intersecting)
-                .unwrap_or(false);
-            if hit && !out.iter().any(|(l, n)| l == link && *n == o.name) {
-                out.push((link.clone(), o.name.clone()));
-            }
-        }
-    }
-    Ok(out)
+    ArmModel::new(robot, chain)?.intersections(q0, obstacles)
 }
 
 /// The torque (N m; N for a prismatic joint) each chain joint's motor must exert to hold the
@@ -647,14 +733,7 @@ pub fn holding_torques(
     q: &[f64],
     gravity: [f64; 3],
 ) -> Result<Vec<f64>, SimError> {
-    let (base, joints) = chain_layout(chain);
-    let model = ArmModel::new(robot, &base, &joints)?;
-    check_q(&model, q)?;
-    let mut poses = vec![Isometry3::identity(); model.bodies.len()];
-    model.body_poses(q, &mut poses);
-    let mut tau = vec![0.0; model.dof()];
-    model.holding_torques(&poses, &Vector3::from(gravity), &mut tau);
-    Ok(tau)
+    ArmModel::new(robot, chain)?.holding_torques(q, gravity)
 }
 
 /// A chain joint whose URDF effort limit is below what holding the arm against gravity needs
@@ -699,21 +778,7 @@ pub fn effort_shortfalls(
     q: &[f64],
     gravity: [f64; 3],
 ) -> Result<Vec<EffortShortfall>, SimError> {
-    let tau = holding_torques(robot, chain, q, gravity)?;
-    Ok(chain
-        .joints()
-        .iter()
-        .zip(tau)
-        .filter_map(|(j, t)| {
-            let limit = motor_max_force(j.limit);
-            (limit < f64::MAX && t.abs() > limit).then(|| EffortShortfall {
-                joint: j.name.clone(),
-                needed: t.abs(),
-                limit,
-                unit: effort_unit(j.kind),
-            })
-        })
-        .collect())
+    ArmModel::new(robot, chain)?.effort_shortfalls(q, gravity)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -933,8 +998,18 @@ impl PhysicsWorld {
         cfg: &PhysicsConfig,
     ) -> Result<Self, SimError> {
         cfg.validate()?;
-        let (base, joint_names) = chain_layout(chain);
-        let model = ArmModel::new(robot, &base, &joint_names)?;
+        Self::with_model(&ArmModel::new(robot, chain)?, q0, obstacles, cfg)
+    }
+
+    /// [`PhysicsWorld::new`] with the arm of `model` (a clone: its shapes are shared).
+    pub fn with_model(
+        model: &ArmModel,
+        q0: &[f64],
+        obstacles: &[ObstacleSpec],
+        cfg: &PhysicsConfig,
+    ) -> Result<Self, SimError> {
+        cfg.validate()?;
+        let model = model.clone();
         check_q(&model, q0)?;
         for o in obstacles {
             o.validate().map_err(|reason| SimError::InvalidObstacle {
@@ -1154,7 +1229,7 @@ impl PhysicsWorld {
         assert_eq!(out.len(), self.joints.len());
         self.model.body_poses(&self.q_now, &mut self.poses);
         let g = Vector3::from(self.cfg.gravity);
-        self.model.holding_torques(&self.poses, &g, out);
+        self.model.holding_torques_into(&self.poses, &g, out);
     }
 
     /// The effort limit of each joint's motor (N m or N; `f64::MAX` when the URDF has none).
@@ -1307,5 +1382,72 @@ mod tests {
         assert_eq!(count, 16, "collision meshes");
         assert_eq!(decomposed, ["upper_arm_link", "forearm_link"]);
         assert!(worst < 0.25, "largest excess {:.1}%", 100.0 * worst);
+    }
+
+    /// The UR5 as shipped (mesh collision geometry, two links decomposed) and its chain.
+    fn ur5() -> (Robot, Chain) {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots");
+        let urdf = root.join("ur_description/urdf/ur5_robot.urdf");
+        let mut robot = load_urdf(&urdf).unwrap();
+        load_meshes(&mut robot, &urdf, &PackageDirs::new(vec![root])).unwrap();
+        let chain = Chain::from_robot(&robot, "world", "tool0").unwrap();
+        (robot, chain)
+    }
+
+    /// What a run builds of one model (the link shapes of the distance queries, the physics
+    /// world's colliders) holds the model's shapes themselves, not shapes built again: the
+    /// costly part of a mesh arm's start-up (the convex decompositions) is done once a run.
+    #[test]
+    fn the_geometry_and_the_physics_world_share_the_models_shapes() {
+        let (robot, chain) = ur5();
+        let model = ArmModel::new(&robot, &chain).unwrap();
+        let same = |a: &SharedShape, b: &SharedShape| std::sync::Arc::ptr_eq(&a.0, &b.0);
+        let in_model = |shape: &SharedShape, query: bool| {
+            model
+                .collisions
+                .iter()
+                .any(|c| same(shape, if query { &c.query } else { &c.shape }))
+        };
+        let arm = ArmGeometry::of(&model, &chain).unwrap();
+        let mut single = 0;
+        for link in arm.links.iter().flatten() {
+            // A link of one shape at the body's origin uses the model's query shape as is.
+            if link.shape.as_compound().is_none() {
+                assert!(in_model(&link.shape, true), "a link's shape was rebuilt");
+                single += 1;
+            }
+        }
+        assert!(single >= 4, "{single} single-shape links");
+        let world =
+            PhysicsWorld::with_model(&model, &[0.0; 6], &[], &PhysicsConfig::default()).unwrap();
+        let colliders: Vec<_> = world
+            .world
+            .colliders
+            .iter()
+            .map(|(_, c)| c.shared_shape().clone())
+            .collect();
+        assert_eq!(colliders.len(), model.collisions.len());
+        let decomposed = model
+            .collisions
+            .iter()
+            .filter(|c| c.shape.as_compound().is_some())
+            .count();
+        assert_eq!(decomposed, 2, "the UR5's decomposed links");
+        for c in &colliders {
+            assert!(in_model(c, false), "a collider's shape was rebuilt");
+        }
+    }
+
+    /// A model serves only the chain it was built for: another chain's frames would index the
+    /// wrong bodies.
+    #[test]
+    fn an_arm_model_is_refused_for_another_chain() {
+        let (robot, chain) = ur5();
+        let model = ArmModel::new(&robot, &chain).unwrap();
+        let shorter = Chain::from_robot(&robot, "world", "wrist_3_link").unwrap();
+        assert!(ArmGeometry::of(&model, &shorter).is_ok(), "the same joints");
+        let other = Chain::from_robot(&robot, "base_link", "wrist_2_link").unwrap();
+        let err = ArmGeometry::of(&model, &other).unwrap_err().to_string();
+        assert!(err.contains("built for the chain"), "{err}");
     }
 }

@@ -3,7 +3,7 @@
 
 use crate::error::SimError;
 use crate::obstacles::ObstacleSet;
-use crate::physics::{ArmGeometry, PhysicsConfig, PhysicsWorld, initial_intersections};
+use crate::physics::{ArmGeometry, ArmModel, PhysicsConfig, PhysicsWorld};
 use crate::scene::{ElevationAxis, PhysicsMode, Scene, SceneError, check_steps, num};
 use crate::summary::{LagOnsetAt, Stage, Summary, SummaryBuilder};
 use control::{Controller, ObstacleField, Policy, TaskSpec, TickFrame, TickSink, Trajectory};
@@ -44,6 +44,9 @@ pub struct Prepared {
     pub scene: Scene,
     /// The robot model.
     pub robot: Robot,
+    /// The physics arm (bodies, masses, collision shapes), built once for the geometry, the
+    /// checks at q0 and the physics world.
+    pub model: ArmModel,
     /// The arm's link shapes for the whole-link control points.
     pub arm: ArmGeometry,
     /// The URDF text.
@@ -112,12 +115,14 @@ impl Prepared {
             scene.error_at(&scene.spans.trajectory, "the trajectory is degenerate")
         })?;
 
-        let arm =
-            ArmGeometry::new(&robot, &chain).map_err(|e| locate_mass(&scene, &urdf_text, e))?;
+        let locate = |e| locate_mass(&scene, &urdf_text, e);
+        let model = ArmModel::new(&robot, &chain).map_err(locate)?;
+        let arm = ArmGeometry::of(&model, &chain).map_err(locate)?;
         if scene.whole_arm_points {
             scene.controller.control_points = whole_arm_points(&chain, &arm);
         }
-        let hits = initial_intersections(&robot, &chain, &scene.q0, &scene.obstacles)
+        let hits = model
+            .intersections(&scene.q0, &scene.obstacles)
             .map_err(|e| locate_mass(&scene, &urdf_text, e))?;
         if let Some((link, obstacle)) = hits.first() {
             let i = scene
@@ -155,7 +160,7 @@ impl Prepared {
                 _ => scene.error_at(&scene.spans.controller, e.to_string()),
             })?;
         let warnings = match physics {
-            PhysicsMode::Rapier => effort_warnings(&scene, &robot, controller.chain(), &urdf_text)?,
+            PhysicsMode::Rapier => effort_warnings(&scene, &model, &urdf_text)?,
             PhysicsMode::None => Vec::new(),
         };
         let output = options
@@ -164,6 +169,7 @@ impl Prepared {
             .unwrap_or_else(|| scene.output.clone());
         Ok(Prepared {
             scene,
+            model,
             arm,
             robot,
             urdf_text,
@@ -521,12 +527,12 @@ fn locate_mass(scene: &Scene, urdf_text: &str, e: SimError) -> SimError {
 /// q0 under the physics' gravity, located at the joint's element.
 fn effort_warnings(
     scene: &Scene,
-    robot: &Robot,
-    chain: &Chain,
+    model: &ArmModel,
     urdf_text: &str,
 ) -> Result<Vec<String>, SimError> {
     let gravity = PhysicsConfig::default().gravity;
-    let short = crate::effort_shortfalls(robot, chain, &scene.q0, gravity)
+    let short = model
+        .effort_shortfalls(&scene.q0, gravity)
         .map_err(|e| locate_mass(scene, urdf_text, e))?;
     Ok(short
         .iter()
@@ -573,9 +579,8 @@ impl Plant {
                     dt: scene.dt,
                     ..PhysicsConfig::default()
                 };
-                Plant::Rapier(Box::new(PhysicsWorld::new(
-                    &prepared.robot,
-                    prepared.controller.chain(),
+                Plant::Rapier(Box::new(PhysicsWorld::with_model(
+                    &prepared.model,
                     &scene.q0,
                     &scene.obstacles,
                     &cfg,

@@ -5,7 +5,7 @@
 
 use crate::spec::{Interval, PathKind, Placement, Setting, ShapeKind, Spec, Variation};
 use control::Trajectory;
-use kinematics::{Chain, FrameId, JointKind, KinematicsData, Robot};
+use kinematics::{Chain, FrameId, JointKind, KinematicsData};
 use nalgebra::{DVector, Matrix3, Matrix3xX, Point3, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -50,8 +50,10 @@ pub enum DrawError {
 /// The base scene, loaded once: its table (rewritten per scene) and its robot.
 pub struct Base {
     table: Table,
-    robot: Robot,
     chain: Chain,
+    /// The physics arm, built once: each draw's check of q0 against the obstacles uses its
+    /// collision shapes.
+    model: sim::ArmModel,
     ee_frame: FrameId,
     ee_offset: Vector3<f64>,
     q0: Vec<f64>,
@@ -88,7 +90,7 @@ impl Base {
             ee_frame,
             q0: prepared.scene.q0.clone(),
             bounds,
-            robot: prepared.robot,
+            model: prepared.model,
             chain,
             robot_path,
         })
@@ -265,7 +267,9 @@ pub fn draw(base: &Base, spec: &Spec, index: u64) -> Result<Drawn, DrawError> {
             continue;
         }
         let obstacles = draw_obstacles(&mut rng, v, &trajectory, duration);
-        let hits = sim::initial_intersections(&base.robot, &base.chain, &q0, &obstacles)
+        let hits = base
+            .model
+            .intersections(&q0, &obstacles)
             .map_err(sim_error)?;
         if !hits.is_empty() {
             redraws.intersecting += 1;
