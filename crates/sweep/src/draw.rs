@@ -60,6 +60,9 @@ pub struct Base {
     /// Joint bounds for q0 and the reachability check: the limits, or ±pi for continuous joints.
     bounds: Vec<(f64, f64)>,
     robot_path: PathBuf,
+    /// The base scene's `package_dirs`, absolute: the drawn scenes' files live in another
+    /// folder, which the base scene's relative entries would be resolved against.
+    package_dirs: Vec<PathBuf>,
 }
 
 impl Base {
@@ -69,6 +72,15 @@ impl Base {
         let text = scene.text.clone();
         let robot_path = std::fs::canonicalize(&scene.robot_path)
             .map_err(|e| format!("{}: {e}", scene.robot_path.display()))?;
+        let package_dirs = scene
+            .package_dirs
+            .iter()
+            .map(|d| {
+                std::fs::canonicalize(d)
+                    .or_else(|_| std::path::absolute(d))
+                    .unwrap_or_else(|_| d.clone())
+            })
+            .collect();
         let prepared = Prepared::new(scene, &RunOptions::default()).map_err(|e| e.to_string())?;
         let table: Table = text.parse().map_err(|e: toml::de::Error| e.to_string())?;
         let chain = prepared.controller.chain().clone();
@@ -93,6 +105,7 @@ impl Base {
             model: prepared.model,
             chain,
             robot_path,
+            package_dirs,
         })
     }
 }
@@ -355,6 +368,13 @@ fn scene_table(
     let mut table = base.table.clone();
     table.insert("name".into(), format!("{}-{index}", spec.name).into());
     table.insert("robot".into(), base.robot_path.display().to_string().into());
+    if !base.package_dirs.is_empty() {
+        let dirs = base.package_dirs.iter();
+        table.insert(
+            "package_dirs".into(),
+            Value::Array(dirs.map(|d| d.display().to_string().into()).collect()),
+        );
+    }
     table.insert("q0".into(), array(q0.iter().copied()));
     table.insert(
         "output".into(),
