@@ -540,3 +540,73 @@ near_path = 0.0"#;
         );
     }
 }
+
+/// The shipped Panda scene names its meshes' package folder relative to itself
+/// (`package_dirs = ["../robots"]`); the drawn scenes' files live under the output folder, so the
+/// sweep writes the base scene's folders as absolute paths (it already did so for `robot`).
+/// Before, every run of a mesh arm failed to find its meshes.
+#[test]
+fn a_mesh_robot_with_relative_package_dirs_sweeps() {
+    let text = spec_text(
+        2,
+        0.2,
+        "count = 1\nshapes = [\"ball\"]\nradius = 0.03\nnear_path = 0.3",
+    )
+    .replace(
+        &root().join("scenes/cluttered-3.toml").display().to_string(),
+        &root().join("scenes/panda.toml").display().to_string(),
+    )
+    .replace("solver = [\"tpm\", \"ss\"]\n", "");
+    let spec = write_spec("panda.toml", &text);
+    let out = tmp("panda");
+    let run = sweep(&spec, &out, &["--jobs", "1"], &[]);
+    ok(&run);
+    let rows = sweep::results::read_parquet(&out.join("results.parquet")).unwrap();
+    assert_eq!(rows.len(), 4);
+    for r in &rows {
+        assert_eq!(r.status, "ok", "scene {} {}", r.index, r.setting);
+        assert!(r.ticks > 0);
+    }
+    let scene = std::fs::read_to_string(out.join("scenes/0.toml")).unwrap();
+    let table: toml::Table = scene.parse().unwrap();
+    let dirs = table["package_dirs"].as_array().unwrap();
+    let dir = Path::new(dirs[0].as_str().unwrap());
+    assert!(
+        dir.is_absolute() && dir.join("panda_description").is_dir(),
+        "{dir:?}"
+    );
+    assert!(!String::from_utf8_lossy(&run.stderr).contains("warning"));
+}
+
+/// A grid value every drawn scene refuses (a link not on the chain) fails every run: the sweep
+/// still writes its results (each run's error in `status`), says on standard error how many
+/// failed and why the first did, and exits 1 instead of 0 with a table of NaN.
+#[test]
+fn a_sweep_whose_every_run_fails_says_why_and_exits_1() {
+    let text = spec_text(
+        2,
+        0.2,
+        "count = 1\nshapes = [\"ball\"]\nradius = 0.03\nnear_path = 0.3",
+    )
+    .replace(
+        "solver = [\"tpm\", \"ss\"]\n",
+        "ee_link = [\"no_such_link\"]\n",
+    )
+    .replace("policy = [\"always\", \"on-danger\"]\n", "");
+    let spec = write_spec("every-run-fails.toml", &text);
+    let out = tmp("every-run-fails");
+    let run = sweep(&spec, &out, &["--jobs", "1"], &[]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("warning: 2 of 2 runs failed") && stderr.contains("no_such_link"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("error: every one of the 2 runs failed"),
+        "{stderr}"
+    );
+    let rows = sweep::results::read_parquet(&out.join("results.parquet")).unwrap();
+    assert_eq!(rows.len(), 2);
+    assert!(rows.iter().all(|r| r.status.contains("not on the chain")));
+}

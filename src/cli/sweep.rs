@@ -89,6 +89,18 @@ fn report(outcome: &sweep::Outcome, jobs: Option<usize>) {
         }
     }
     println!("summary {}", outcome.summary.display());
+    let failed = failed_runs(outcome);
+    if let Some(first) = outcome.rows.iter().find(|r| r.status != "ok") {
+        eprintln!(
+            "warning: {failed} of {runs} runs failed (results.parquet `status`); the first, scene {} `{}`: {}",
+            first.index, first.setting, first.status
+        );
+    }
+}
+
+/// Runs of `outcome` that ended with an error instead of a result.
+fn failed_runs(outcome: &sweep::Outcome) -> usize {
+    outcome.rows.iter().filter(|r| r.status != "ok").count()
 }
 
 pub fn main(args: Args) -> Result<(), CliError> {
@@ -168,6 +180,12 @@ pub fn main(args: Args) -> Result<(), CliError> {
     let outcome = sweep::run(&spec, &options, &stop.flag, &progress).map_err(cli_error)?;
     bar.finish_and_clear();
     report(&outcome, Some(jobs));
+    let runs = outcome.rows.len();
+    if runs > 0 && failed_runs(&outcome) == runs && !outcome.interrupted {
+        return Err(CliError::runtime(format!(
+            "every one of the {runs} runs failed (the warning above names the first): no result to compare"
+        )));
+    }
     if outcome.interrupted {
         return Err(CliError {
             message: format!(
