@@ -1,7 +1,9 @@
-//! Reading a recorded run back: the command stream of `/command`, the stack changes of
-//! `/control/priority`, the robot and scene the run was made with (`tpm check-limits`).
+//! Reading a recorded run back: the command stream of `/command`, the measured joint positions
+//! of `/joint_states`, the stack changes of `/control/priority`, the robot and scene the run was
+//! made with (`tpm check-limits`).
 
 use crate::messages::{ControlPriority, JointCommand, RobotDescription};
+use foxglove::schemas::JointStates;
 use prost::Message;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -57,6 +59,11 @@ pub struct CommandLog {
     pub t: Vec<f64>,
     /// `/command` `commanded`: the rates the controller sent, rad/s.
     pub commanded: Vec<Vec<f64>>,
+    /// Per tick, the positions of the `/command` joints (matched by name) in the `/joint_states`
+    /// of the same tick: where the arm was when the controller commanded (rad, or m). `None`
+    /// when some tick has no `/joint_states` with a position for each of them (a log without
+    /// the topic, or written by another tool).
+    pub measured_q: Option<Vec<Vec<f64>>>,
     /// Per tick: some joint was held back from its position limit.
     pub position_limited: Vec<bool>,
     /// Per tick: the stack order changed (from `/control/priority`; false when absent).
@@ -108,6 +115,7 @@ impl CommandLog {
         let mut priority: BTreeMap<u64, bool> = BTreeMap::new();
         let mut commands = 0usize;
         let mut times_ns = Vec::new();
+        let mut measured = Measured::default();
         for (index, message) in mcap::MessageStream::new(bytes)
             .map_err(mcap_error)?
             .enumerate()
@@ -136,6 +144,7 @@ impl CommandLog {
                         });
                     }
                     commands += 1;
+                    measured.tick(message.log_time, &log.joint_names);
                     times_ns.push(message.log_time);
                     log.t
                         .push(message.log_time.saturating_sub(t0) as f64 * 1e-9);
@@ -150,6 +159,10 @@ impl CommandLog {
                 "/control/priority" => {
                     let p = ControlPriority::decode(&message.data[..]).map_err(decode)?;
                     priority.insert(message.log_time, p.order_changed);
+                }
+                "/joint_states" => {
+                    let s = JointStates::decode(&message.data[..]).map_err(decode)?;
+                    measured.states(message.log_time, s);
                 }
                 "/robot_description" => {
                     let r = RobotDescription::decode(&message.data[..]).map_err(decode)?;
@@ -168,6 +181,7 @@ impl CommandLog {
             .iter()
             .map(|t| priority.get(t).copied().unwrap_or(false))
             .collect();
+        log.measured_q = measured.rows;
         Ok(log)
     }
 
@@ -179,6 +193,53 @@ impl CommandLog {
             (Some(dt), Some(d)) => Some(dt * d),
             (Some(dt), None) => Some(dt),
             _ => self.t.get(1).map(|t1| t1 - self.t[0]),
+        }
+    }
+}
+
+/// The `/joint_states` positions of each `/command` tick, as the messages stream by: the recorder
+/// writes a tick's `/joint_states` just before its `/command`, at the same log time.
+struct Measured {
+    /// The last `/joint_states`, with its log time.
+    last: Option<(u64, JointStates)>,
+    /// One row a tick so far; `None` once a tick had none.
+    rows: Option<Vec<Vec<f64>>>,
+}
+
+impl Default for Measured {
+    fn default() -> Self {
+        Measured {
+            last: None,
+            rows: Some(Vec::new()),
+        }
+    }
+}
+
+impl Measured {
+    /// A `/joint_states` message at `ns`.
+    fn states(&mut self, ns: u64, s: JointStates) {
+        self.last = Some((ns, s));
+    }
+
+    /// A `/command` tick at `ns` of the joints `names`: their positions in the `/joint_states`
+    /// of the same time, by name.
+    fn tick(&mut self, ns: u64, names: &[String]) {
+        let Some(rows) = &mut self.rows else { return };
+        let row = match &self.last {
+            Some((at, s)) if *at == ns => names
+                .iter()
+                .map(|name| {
+                    s.joints
+                        .iter()
+                        .find(|j| j.name == *name)
+                        .and_then(|j| j.position)
+                })
+                .collect::<Option<Vec<f64>>>(),
+            _ => None,
+        };
+        match row {
+            Some(row) => rows.push(row),
+            None => self.rows = None,
         }
     }
 }

@@ -634,6 +634,50 @@ fn tf_composes_to_the_forward_kinematics_of_the_logged_joint_states() {
     assert!(((last - first).y - 0.1 * run.times[TICKS - 1]).abs() < 1e-12);
 }
 
+/// `bytes` (an MCAP log) without the messages of `topic`, metadata and every other message kept.
+fn without_topic(bytes: &[u8], topic: &str) -> Vec<u8> {
+    let mut out = mcap::Writer::new(std::io::Cursor::new(Vec::new())).unwrap();
+    for record in mcap::read::LinearReader::new(bytes).unwrap() {
+        if let mcap::records::Record::Metadata(m) = record.unwrap() {
+            out.write_metadata(&m).unwrap();
+        }
+    }
+    for message in mcap::MessageStream::new(bytes).unwrap() {
+        let message = message.unwrap();
+        if message.channel.topic != topic {
+            out.write(&message).unwrap();
+        }
+    }
+    out.finish().unwrap();
+    out.into_inner().into_inner()
+}
+
+#[test]
+fn the_command_log_reads_each_ticks_measured_positions_from_joint_states() {
+    let path = out_path("measured");
+    let run = record_run(&path, RunEnd::Completed);
+    let log = record::CommandLog::read(&path).unwrap();
+    assert_eq!(log.t.len(), TICKS);
+    // The positions the loop gave each tick, exactly, in /command's joint order.
+    assert_eq!(log.measured_q.as_ref(), Some(&run.q));
+    for (row, rec) in log.commanded.iter().zip(&run.records) {
+        assert_eq!(row.as_slice(), rec.qdot_cmd.as_slice());
+    }
+
+    // Without /joint_states: no measured positions, the rest as before.
+    let bytes = std::fs::read(&path).unwrap();
+    let stripped = without_topic(&bytes, "/joint_states");
+    let bare = record::CommandLog::from_bytes(&path, &stripped).unwrap();
+    assert_eq!(bare.measured_q, None);
+    assert_eq!(
+        record::CommandLog {
+            measured_q: None,
+            ..log
+        },
+        bare
+    );
+}
+
 #[test]
 fn control_topics_hold_the_tick_records() {
     let path = out_path("control");
