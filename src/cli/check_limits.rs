@@ -8,6 +8,14 @@
 //! `--scene` takes both from a scene file; `--limits` overrides any of them from a TOML file
 //! (`lower`, `upper`, `velocity`, `acceleration`, `jerk`, one value per joint). Exit code 0 when
 //! the stream is accepted, 1 when it breaks a limit, 2 for bad input.
+//!
+//! When the log has the measured positions of `/joint_states`, the integrated command is
+//! compared with them tick by tick: an arm that could not follow its command (too weak to hold
+//! itself on the Rapier arm) leaves a command that, integrated, runs away from the arm and
+//! beyond the limits while the arm stays within them. Past [`LAG_REPORTED`], the table says so
+//! under `arm lag`, with how far beyond its limits the arm and the command went, and each joint
+//! rejected on position says where its measured positions were. The verdict stays the command's:
+//! it is the stream a real arm's controller would receive.
 
 use super::CliError;
 use control::StreamCheck;
@@ -38,6 +46,8 @@ struct Source {
     limits: Vec<LimitValues>,
     q0: Vec<f64>,
     what: String,
+    /// Each joint's position unit: "rad", or "m" for a prismatic joint.
+    units: Vec<&'static str>,
 }
 
 fn input(e: impl std::fmt::Display) -> CliError {
@@ -45,12 +55,9 @@ fn input(e: impl std::fmt::Display) -> CliError {
 }
 
 /// The scene's joint limits (as a run of it takes them), the q0 a run of it starts from (its own
-/// or the default), and where the limits come from, for the report.
-fn limits_of(
-    scene: &Scene,
-    urdf: &str,
-    urdf_path: &Path,
-) -> Result<(Vec<LimitValues>, Vec<f64>, String), CliError> {
+/// or the default), where the limits come from (`what`, to follow "limits from" in the report)
+/// and the joints' units.
+fn limits_of(scene: &Scene, urdf: &str, urdf_path: &Path) -> Result<Source, CliError> {
     let robot = kinematics::parse_urdf(urdf)
         .map_err(|e| CliError::input(format!("{}: {e}", urdf_path.display())))?;
     let chain = sim::scene_chain(scene, &robot).map_err(input)?;
@@ -74,7 +81,20 @@ fn limits_of(
     } else {
         scene.q0.clone()
     };
-    Ok((limits, q0, from))
+    let units = chain
+        .joints()
+        .iter()
+        .map(|j| match j.kind {
+            kinematics::JointKind::Prismatic => "m",
+            _ => "rad",
+        })
+        .collect();
+    Ok(Source {
+        limits,
+        q0,
+        what: from,
+        units,
+    })
 }
 
 fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
@@ -88,17 +108,17 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
         }
         None => None,
     };
-    let (mut limits, q0, mut what) = match (&args.scene, &logged_scene) {
+    let mut src = match (&args.scene, &logged_scene) {
         (Some(path), _) => {
             let scene = Scene::load(path).map_err(input)?;
             let urdf = std::fs::read_to_string(&scene.robot_path)
                 .map_err(|e| CliError::input(format!("{}: {e}", scene.robot_path.display())))?;
-            let (limits, own_q0, from) = limits_of(&scene, &urdf, &scene.robot_path)?;
-            let q0 = match &logged_scene {
-                Some(s) if !s.q0.is_empty() => s.q0.clone(),
-                _ => own_q0,
-            };
-            (limits, q0, format!("scene {}{from}", path.display()))
+            let mut src = limits_of(&scene, &urdf, &scene.robot_path)?;
+            if let Some(s) = logged_scene.as_ref().filter(|s| !s.q0.is_empty()) {
+                src.q0 = s.q0.clone();
+            }
+            src.what = format!("scene {}{}", path.display(), src.what);
+            src
         }
         (None, Some(scene)) => {
             let urdf = log.urdf.as_deref().ok_or_else(|| {
@@ -107,12 +127,9 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
                     args.log.display()
                 ))
             })?;
-            let (limits, q0, from) = limits_of(scene, urdf, &args.log)?;
-            (
-                limits,
-                q0,
-                format!("the log's scene `{}`{from}", scene.name),
-            )
+            let mut src = limits_of(scene, urdf, &args.log)?;
+            src.what = format!("the log's scene `{}`{}", scene.name, src.what);
+            src
         }
         (None, None) => {
             return Err(CliError::input(format!(
@@ -121,6 +138,7 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
             )));
         }
     };
+    let limits = &mut src.limits;
     if let Some(path) = &args.limits {
         let file = LimitsFile::load(path).map_err(input)?;
         let n = limits.len();
@@ -150,7 +168,7 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
             }
         }
         // What a limits file leaves out of acceleration and jerk is not checked.
-        for l in &mut limits {
+        for l in limits.iter_mut() {
             if file.acceleration.is_none() {
                 l.acceleration = f64::INFINITY;
             }
@@ -158,9 +176,10 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
                 l.jerk = f64::INFINITY;
             }
         }
-        what = format!("{}, overridden by {}", what, path.display());
+        src.what = format!("{}, overridden by {}", src.what, path.display());
     }
-    if limits.len() != log.joint_names.len() || q0.len() != limits.len() {
+    let limits = &src.limits;
+    if limits.len() != log.joint_names.len() || src.q0.len() != limits.len() {
         return Err(CliError::input(format!(
             "{}: the log commands {} joints, the robot has {}",
             args.log.display(),
@@ -168,7 +187,108 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
             limits.len()
         )));
     }
-    Ok(Source { limits, q0, what })
+    Ok(src)
+}
+
+/// A lag of the arm behind its integrated command beyond this (rad, or m) is reported: the
+/// threshold of `tpm run`'s `physics lag passed` line (`LAG_ONSET` in crates/sim/src/run.rs,
+/// its summary's `lag_onset.threshold`).
+const LAG_REPORTED: f64 = 1e-2;
+
+/// One joint's integrated command against its measured positions (`/joint_states`).
+#[derive(Clone, Copy, Debug)]
+struct JointLag {
+    /// max |q_integrated - q_measured| over the ticks.
+    max: f64,
+    /// When (s).
+    time: f64,
+    /// The measured positions' range.
+    q_min: f64,
+    q_max: f64,
+    /// Ticks at which the measured position was beyond [lower, upper] (the tolerance of the
+    /// command's check).
+    beyond: usize,
+}
+
+/// Per joint, the lag of the measured positions behind the command integrated as
+/// [`StreamCheck`] integrates it (`q0` at the first tick, then each command held from its tick
+/// to the next; `period` when two ticks share a time); `None` without measured positions.
+fn lags(
+    log: &CommandLog,
+    limits: &[LimitValues],
+    q0: &[f64],
+    period: f64,
+) -> Option<Vec<JointLag>> {
+    let measured = log.measured_q.as_ref()?;
+    let mut out: Vec<JointLag> = q0
+        .iter()
+        .map(|_| JointLag {
+            max: 0.0,
+            time: 0.0,
+            q_min: f64::INFINITY,
+            q_max: f64::NEG_INFINITY,
+            beyond: 0,
+        })
+        .collect();
+    let mut q = q0.to_vec();
+    let tol = |l: f64| l.abs() * control::joint_limits::CHECK_RTOL;
+    for (i, (&t, m)) in log.t.iter().zip(measured).enumerate() {
+        if i > 0 {
+            let h = if t > log.t[i - 1] {
+                t - log.t[i - 1]
+            } else {
+                period
+            };
+            for (qj, v) in q.iter_mut().zip(&log.commanded[i - 1]) {
+                *qj += v * h;
+            }
+        }
+        for (((j, &qj), &mj), l) in out.iter_mut().zip(&q).zip(m).zip(limits) {
+            let lag = (qj - mj).abs();
+            if lag > j.max {
+                j.max = lag;
+                j.time = t;
+            }
+            j.q_min = j.q_min.min(mj);
+            j.q_max = j.q_max.max(mj);
+            if mj < l.lower - tol(l.lower) || mj > l.upper + tol(l.upper) {
+                j.beyond += 1;
+            }
+        }
+    }
+    Some(out)
+}
+
+/// Everything check-limits reports on a log.
+struct Report<'a> {
+    path: &'a Path,
+    src: &'a Source,
+    log: &'a CommandLog,
+    check: StreamCheck,
+    period: f64,
+    position_limited: usize,
+    scaled: usize,
+    reorderings: usize,
+    step: Option<(f64, f64)>,
+    /// Per joint, from `/joint_states`; `None` without it.
+    lag: Option<Vec<JointLag>>,
+}
+
+impl Report<'_> {
+    /// The joint with the largest lag, and its lag; `None` without measured positions.
+    fn worst_lag(&self) -> Option<(usize, JointLag)> {
+        let lag = self.lag.as_ref()?;
+        lag.iter()
+            .copied()
+            .enumerate()
+            .max_by(|a, b| a.1.max.total_cmp(&b.1.max))
+    }
+
+    /// Whether the arm fell further behind its command than [`LAG_REPORTED`]; `None` without
+    /// measured positions.
+    fn lagged(&self) -> Option<bool> {
+        self.worst_lag().map(|(_, l)| l.max > LAG_REPORTED)
+    }
 }
 
 pub fn main(args: Args) -> Result<(), CliError> {
@@ -185,69 +305,28 @@ pub fn main(args: Args) -> Result<(), CliError> {
         check.push(*t, u);
     }
     let count = |v: &[bool]| v.iter().filter(|b| **b).count();
-    let position_limited = count(&log.position_limited);
-    let scaled = count(&log.task_scaled);
-    let reorderings = count(&log.order_changed);
-    let step = log.largest_step_at_reordering();
+    let report = Report {
+        path: &args.log,
+        src: &src,
+        log: &log,
+        check,
+        period,
+        position_limited: count(&log.position_limited),
+        scaled: count(&log.task_scaled),
+        reorderings: count(&log.order_changed),
+        step: log.largest_step_at_reordering(),
+        lag: lags(&log, &src.limits, &src.q0, period),
+    };
     if args.json {
-        let joints: Vec<_> = log
-            .joint_names
-            .iter()
-            .zip(check.joints())
-            .map(|(name, c)| {
-                let finite = |v: f64| v.is_finite().then_some(v);
-                serde_json::json!({
-                    "joint": name,
-                    "q_min": c.q_min, "q_max": c.q_max,
-                    "lower": finite(c.limit.lower), "upper": finite(c.limit.upper),
-                    "qdot": c.qdot, "velocity": finite(c.limit.velocity),
-                    "qddot": c.qddot, "qddot_time": c.qddot_time,
-                    "qddot_after_first": c.qddot_after_first,
-                    "acceleration": finite(c.limit.acceleration),
-                    "qdddot": c.qdddot, "jerk": finite(c.limit.jerk),
-                    "violations": {
-                        "position": c.position_violations, "velocity": c.velocity_violations,
-                        "acceleration": c.acceleration_violations, "jerk": c.jerk_violations,
-                    },
-                    "first_violation": c.first_violation,
-                    "accepted": c.accepted(),
-                })
-            })
-            .collect();
-        let out = serde_json::json!({
-            "log": args.log.display().to_string(),
-            "limits": src.what,
-            "ticks": check.ticks(),
-            "period": period,
-            "first_tick_step": check.first_jump(),
-            "position_limited_ticks": position_limited,
-            "scaled_task_ticks": scaled,
-            "reorderings": reorderings,
-            "largest_step_at_reordering": step.map(|s| s.0),
-            "joints": joints,
-            "accepted": check.accepted(),
-        });
         println!(
             "{}",
-            serde_json::to_string_pretty(&out).map_err(|e| CliError::runtime(e.to_string()))?
+            serde_json::to_string_pretty(&json(&report))
+                .map_err(|e| CliError::runtime(e.to_string()))?
         );
     } else {
-        print!(
-            "{}",
-            table(
-                &args.log,
-                &src,
-                &log,
-                &check,
-                period,
-                position_limited,
-                scaled,
-                reorderings,
-                step
-            )
-        );
+        print!("{}", table(&report));
     }
-    if check.accepted() {
+    if report.check.accepted() {
         Ok(())
     } else {
         Err(CliError::runtime(format!(
@@ -257,18 +336,58 @@ pub fn main(args: Args) -> Result<(), CliError> {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn table(
-    path: &Path,
-    src: &Source,
-    log: &CommandLog,
-    check: &StreamCheck,
-    period: f64,
-    position_limited: usize,
-    scaled: usize,
-    reorderings: usize,
-    step: Option<(f64, f64)>,
-) -> String {
+/// The report as one JSON object (`--json`).
+fn json(r: &Report) -> serde_json::Value {
+    let joints: Vec<_> = r
+        .log
+        .joint_names
+        .iter()
+        .zip(r.check.joints())
+        .enumerate()
+        .map(|(i, (name, c))| {
+            let finite = |v: f64| v.is_finite().then_some(v);
+            let lag = r.lag.as_ref().map(|l| l[i]);
+            serde_json::json!({
+                "joint": name,
+                "q_min": c.q_min, "q_max": c.q_max,
+                "lower": finite(c.limit.lower), "upper": finite(c.limit.upper),
+                "qdot": c.qdot, "velocity": finite(c.limit.velocity),
+                "qddot": c.qddot, "qddot_time": c.qddot_time,
+                "qddot_after_first": c.qddot_after_first,
+                "acceleration": finite(c.limit.acceleration),
+                "qdddot": c.qdddot, "jerk": finite(c.limit.jerk),
+                "violations": {
+                    "position": c.position_violations, "velocity": c.velocity_violations,
+                    "acceleration": c.acceleration_violations, "jerk": c.jerk_violations,
+                },
+                "first_violation": c.first_violation,
+                "accepted": c.accepted(),
+                "lag_max": lag.map(|l| l.max), "lag_time": lag.map(|l| l.time),
+                "measured_q_min": lag.map(|l| l.q_min), "measured_q_max": lag.map(|l| l.q_max),
+                "measured_position_violations": lag.map(|l| l.beyond),
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "log": r.path.display().to_string(),
+        "limits": r.src.what,
+        "ticks": r.check.ticks(),
+        "period": r.period,
+        "first_tick_step": r.check.first_jump(),
+        "position_limited_ticks": r.position_limited,
+        "scaled_task_ticks": r.scaled,
+        "reorderings": r.reorderings,
+        "largest_step_at_reordering": r.step.map(|s| s.0),
+        "joints": joints,
+        "lag_threshold": LAG_REPORTED,
+        "lagged": r.lagged(),
+        "accepted": r.check.accepted(),
+    })
+}
+
+/// The report as a table.
+fn table(r: &Report) -> String {
+    let (src, log, check) = (r.src, r.log, &r.check);
     let mut s = String::new();
     let lim = |v: f64| {
         if v.is_finite() {
@@ -287,9 +406,9 @@ fn table(
     let _ = writeln!(
         s,
         "log {}: {} ticks of {} s; limits from {}",
-        path.display(),
+        r.path.display(),
         check.ticks(),
-        period,
+        r.period,
         src.what
     );
     let _ = writeln!(
@@ -341,37 +460,123 @@ fn table(
             .map(|c| c.qddot_after_first)
             .fold(0.0, f64::max)
     );
-    let _ = writeln!(s, "position-limited ticks {position_limited}");
-    let _ = writeln!(s, "ticks with a scaled task {scaled}");
-    match step {
+    let _ = writeln!(s, "position-limited ticks {}", r.position_limited);
+    let _ = writeln!(s, "ticks with a scaled task {}", r.scaled);
+    match r.step {
         Some((v, t)) => {
             let _ = writeln!(
                 s,
-                "reorderings            {reorderings}; largest one-tick command change at one {v:.4} rad/s (t = {t:.3} s)"
+                "reorderings            {}; largest one-tick command change at one {v:.4} rad/s (t = {t:.3} s)",
+                r.reorderings
             );
         }
         None => {
             let _ = writeln!(s, "reorderings            0");
         }
     }
+    lag_lines(&mut s, r);
+    verdict(&mut s, r);
+    s
+}
+
+/// How far `[lo, hi]` reaches beyond the limits `l` (0 within them).
+fn beyond(lo: f64, hi: f64, l: &LimitValues) -> f64 {
+    (l.lower - lo).max(hi - l.upper).max(0.0)
+}
+
+/// The joint whose `[lo, hi]` (of `ranges`) reaches furthest beyond its limits, and how far.
+fn furthest_beyond(
+    ranges: impl Iterator<Item = (f64, f64)>,
+    limits: &[LimitValues],
+) -> (usize, f64) {
+    ranges
+        .zip(limits)
+        .map(|((lo, hi), l)| beyond(lo, hi, l))
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap_or((0, 0.0))
+}
+
+/// The lag lines, when the arm fell further behind its command than [`LAG_REPORTED`]: the
+/// largest lag, and how far beyond the position limits the measured positions and the command
+/// went.
+fn lag_lines(s: &mut String, r: &Report) {
+    let (Some(lag), Some((j, worst))) = (&r.lag, r.worst_lag()) else {
+        return;
+    };
+    if worst.max <= LAG_REPORTED {
+        return;
+    }
+    let (names, units, limits) = (&r.log.joint_names, &r.src.units, &r.src.limits);
+    let _ = writeln!(
+        s,
+        "arm lag                the arm lagged its command: up to {:.3} {} ({} at {:.3} s) between the integrated command and /joint_states",
+        worst.max, units[j], names[j], worst.time
+    );
+    let within = lag.iter().filter(|l| l.beyond == 0).count();
+    let _ = write!(
+        s,
+        "                       the measured positions stayed within [lower, upper] on {within} of {} joints",
+        lag.len()
+    );
+    let (m, m_by) = furthest_beyond(lag.iter().map(|l| (l.q_min, l.q_max)), limits);
+    if within < lag.len() {
+        let _ = write!(
+            s,
+            ", the others at most {m_by:.4} {} beyond ({})",
+            units[m], names[m]
+        );
+    }
+    let joints = r.check.joints();
+    let (c, c_by) = furthest_beyond(joints.iter().map(|c| (c.q_min, c.q_max)), limits);
+    if joints.iter().any(|c| c.position_violations > 0) {
+        let _ = write!(
+            s,
+            "; the command up to {c_by:.4} {} beyond ({})",
+            units[c], names[c]
+        );
+    }
+    s.push('\n');
+}
+
+/// The verdict: accepted, or each joint that breaks a limit (with, when the arm lagged, where
+/// its measured positions were for a joint beyond its position limits).
+fn verdict(s: &mut String, r: &Report) {
+    let check = &r.check;
     if check.accepted() {
         let _ = writeln!(s, "verdict                accepted: no limit is broken");
-    } else {
-        let _ = writeln!(s, "verdict                REJECTED:");
-        for (name, c) in log.joint_names.iter().zip(check.joints()) {
-            if c.accepted() {
-                continue;
-            }
-            let _ = writeln!(
-                s,
-                "  {name}: ticks beyond position {}, velocity {}, acceleration {}, jerk {}; first at t = {:.3} s",
-                c.position_violations,
-                c.velocity_violations,
-                c.acceleration_violations,
-                c.jerk_violations,
-                c.first_violation.unwrap_or(0.0)
-            );
+        return;
+    }
+    let lag = r.lag.as_ref().filter(|_| r.lagged() == Some(true));
+    let _ = writeln!(s, "verdict                REJECTED:");
+    for (j, (name, c)) in r.log.joint_names.iter().zip(check.joints()).enumerate() {
+        if c.accepted() {
+            continue;
+        }
+        let _ = writeln!(
+            s,
+            "  {name}: ticks beyond position {}, velocity {}, acceleration {}, jerk {}; first at t = {:.3} s",
+            c.position_violations,
+            c.velocity_violations,
+            c.acceleration_violations,
+            c.jerk_violations,
+            c.first_violation.unwrap_or(0.0)
+        );
+        if let Some(m) = lag.map(|l| l[j]).filter(|_| c.position_violations > 0) {
+            let unit = r.src.units[j];
+            let _ = write!(s, "    measured {:.4} to {:.4} {unit}: ", m.q_min, m.q_max);
+            let _ = if m.beyond == 0 {
+                write!(s, "within its position limits")
+            } else {
+                let by = beyond(m.q_min, m.q_max, &c.limit);
+                write!(
+                    s,
+                    "at most {by:.4} {unit} beyond its position limits ({} ticks)",
+                    m.beyond
+                )
+            };
+            let by = beyond(c.q_min, c.q_max, &c.limit);
+            let _ = writeln!(s, "; the command {by:.4} {unit} beyond");
         }
     }
-    s
 }
