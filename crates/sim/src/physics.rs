@@ -257,7 +257,7 @@ impl ArmModel {
     }
 
     /// The model for `chain`, or the error that it was built for another chain.
-    fn for_chain(&self, chain: &Chain) -> Result<&Self, SimError> {
+    pub(crate) fn for_chain(&self, chain: &Chain) -> Result<&Self, SimError> {
         let (base, joints) = chain_layout(chain);
         if base == self.base && joints == self.chain_joints {
             Ok(self)

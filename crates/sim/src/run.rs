@@ -69,7 +69,27 @@ pub struct Prepared {
 impl Prepared {
     /// Loads the scene's robot and checks q0, the controller parameters and the obstacles
     /// against it; errors point at the scene file's line.
-    pub fn new(mut scene: Scene, options: &RunOptions) -> Result<Prepared, SimError> {
+    pub fn new(scene: Scene, options: &RunOptions) -> Result<Prepared, SimError> {
+        Self::prepare(scene, options, None)
+    }
+
+    /// [`Prepared::new`] with the physics arm of `model` instead of one built from the scene's
+    /// robot (the costly part of a mesh arm's start-up): for runs of many scenes of the same
+    /// robot file and chain, such as a sweep's, which builds it once from its base scene. A
+    /// model built for another chain is refused.
+    pub fn with_model(
+        scene: Scene,
+        options: &RunOptions,
+        model: &ArmModel,
+    ) -> Result<Prepared, SimError> {
+        Self::prepare(scene, options, Some(model))
+    }
+
+    fn prepare(
+        mut scene: Scene,
+        options: &RunOptions,
+        model: Option<&ArmModel>,
+    ) -> Result<Prepared, SimError> {
         if let Some(p) = options.policy {
             scene.controller.policy = p;
         }
@@ -116,35 +136,15 @@ impl Prepared {
         })?;
 
         let locate = |e| locate_mass(&scene, &urdf_text, e);
-        let model = ArmModel::new(&robot, &chain).map_err(locate)?;
+        let model = match model {
+            Some(m) => m.for_chain(&chain)?.clone(),
+            None => ArmModel::new(&robot, &chain).map_err(locate)?,
+        };
         let arm = ArmGeometry::of(&model, &chain).map_err(locate)?;
         if scene.whole_arm_points {
             scene.controller.control_points = whole_arm_points(&chain, &arm);
         }
-        let hits = model
-            .intersections(&scene.q0, &scene.obstacles)
-            .map_err(|e| locate_mass(&scene, &urdf_text, e))?;
-        if let Some((link, obstacle)) = hits.first() {
-            let i = scene
-                .obstacles
-                .iter()
-                .position(|o| &o.name == obstacle)
-                .unwrap_or(0);
-            let span = scene.spans.obstacles.get(i).cloned().unwrap_or_default();
-            return Err(scene
-                .error_at(
-                    &span,
-                    format!(
-                        "obstacle `{obstacle}` intersects link `{link}` at t = 0 ({})",
-                        if scene.spans.q0.is_empty() {
-                            format!("the default q0 {:?}: give one", scene.q0)
-                        } else {
-                            "q0".into()
-                        }
-                    ),
-                )
-                .into());
-        }
+        check_start(&scene, &model, &urdf_text)?;
 
         let controller =
             Controller::new(chain, scene.controller.clone(), trajectory).map_err(|e| match &e {
@@ -521,6 +521,36 @@ fn locate_mass(scene: &Scene, urdf_text: &str, e: SimError) -> SimError {
     scene
         .error_at(&scene.spans.robot, format!("robot {at}: {e}"))
         .into()
+}
+
+/// The scene's obstacles against the arm at q0: the first link an obstacle intersects is an
+/// error at that obstacle's entry.
+fn check_start(scene: &Scene, model: &ArmModel, urdf_text: &str) -> Result<(), SimError> {
+    let hits = model
+        .intersections(&scene.q0, &scene.obstacles)
+        .map_err(|e| locate_mass(scene, urdf_text, e))?;
+    if let Some((link, obstacle)) = hits.first() {
+        let i = scene
+            .obstacles
+            .iter()
+            .position(|o| &o.name == obstacle)
+            .unwrap_or(0);
+        let span = scene.spans.obstacles.get(i).cloned().unwrap_or_default();
+        return Err(scene
+            .error_at(
+                &span,
+                format!(
+                    "obstacle `{obstacle}` intersects link `{link}` at t = 0 ({})",
+                    if scene.spans.q0.is_empty() {
+                        format!("the default q0 {:?}: give one", scene.q0)
+                    } else {
+                        "q0".into()
+                    }
+                ),
+            )
+            .into());
+    }
+    Ok(())
 }
 
 /// One warning per chain joint whose URDF effort limit cannot hold the physics arm still at

@@ -66,6 +66,11 @@ pub struct Base {
 }
 
 impl Base {
+    /// The physics arm of the base scene's robot and chain, which every drawn scene shares.
+    pub fn model(&self) -> &sim::ArmModel {
+        &self.model
+    }
+
     /// Reads and checks the base scene (errors located in the base scene's file).
     pub fn load(spec: &Spec) -> Result<Base, String> {
         let scene = Scene::load(&spec.base).map_err(|e| e.to_string())?;

@@ -388,13 +388,15 @@ fn fill_row(row: &mut Row, s: &sim::Summary, t: &TickStats) {
     row.simulated_time = s.simulated_time;
 }
 
-/// One run of scene `drawn` under `setting`; `None` when it was interrupted.
+/// One run of scene `drawn` under `setting` on the base scene's physics arm `model`; `None` when
+/// it was interrupted.
 fn run_one(
     spec: &Spec,
     drawn: &Drawn,
     setting_index: usize,
     options: &SweepOptions,
     stop: &AtomicBool,
+    model: &sim::ArmModel,
 ) -> Option<(Row, Timing)> {
     let started = Instant::now();
     let setting = &spec.settings[setting_index];
@@ -409,13 +411,14 @@ fn run_one(
     let text = drawn.text_for(setting);
     let attempt = |record: bool| -> Result<(sim::Summary, TickStats), String> {
         let scene = Scene::parse(&scene_path, &text).map_err(|e| e.to_string())?;
-        let mut prepared = Prepared::new(
+        let mut prepared = Prepared::with_model(
             scene,
             &RunOptions {
                 output: Some(log.clone()),
                 record,
                 ..RunOptions::default()
             },
+            model,
         )
         .map_err(|e| e.to_string())?;
         let c = prepared.controller.config();
@@ -559,7 +562,7 @@ pub fn run(
                 if stop.load(Ordering::Relaxed) {
                     return None;
                 }
-                let r = run_one(spec, &drawn[d], s, options, stop);
+                let r = run_one(spec, &drawn[d], s, options, stop, base.model());
                 if r.is_some() {
                     let n = done.fetch_add(1, Ordering::Relaxed) + 1;
                     progress(Progress::Runs { done: n, total });
