@@ -191,9 +191,8 @@ fn source(args: &Args, log: &CommandLog) -> Result<Source, CliError> {
 }
 
 /// A lag of the arm behind its integrated command beyond this (rad, or m) is reported: the
-/// threshold of `tpm run`'s `physics lag passed` line (`LAG_ONSET` in crates/sim/src/run.rs,
-/// its summary's `lag_onset.threshold`).
-const LAG_REPORTED: f64 = 1e-2;
+/// threshold of `tpm run`'s `physics lag passed` line (its summary's `lag_onset.threshold`).
+const LAG_REPORTED: f64 = sim::LAG_ONSET;
 
 /// One joint's integrated command against its measured positions (`/joint_states`).
 #[derive(Clone, Copy, Debug)]

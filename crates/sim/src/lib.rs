@@ -15,7 +15,9 @@ pub use physics::{
     ArmGeometry, ArmModel, ContactStats, EffortShortfall, MotorMode, PhysicsConfig, PhysicsWorld,
     effort_shortfalls, effort_unit, holding_torques, initial_intersections,
 };
-pub use run::{Prepared, RunOptions, START_OFFSET_NS, run, scene_chain, whole_arm_points};
+pub use run::{
+    LAG_ONSET, Prepared, RunOptions, START_OFFSET_NS, run, scene_chain, whole_arm_points,
+};
 pub use scene::{ElevationAxis, LimitsFile, PhysicsMode, Scene, SceneError};
 pub use summary::{
     LagOnset, LagOnsetAt, PhysicsLag, Stage, StageTime, StageTimes, Summary, SummaryBuilder,

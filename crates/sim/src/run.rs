@@ -652,9 +652,10 @@ impl Plant {
 }
 
 /// A lag of the physics arm behind its integrated command this large (rad, or m) is reported
-/// once with the torque that holding the arm there takes (the summary's `lag_onset`): a hundred
-/// times what the shipped arms lag in a run (docs/robots.md).
-const LAG_ONSET: f64 = 1e-2;
+/// once with the torque that holding the arm there takes (the summary's `lag_onset`), and by
+/// `tpm check-limits` as the arm not following its command: a hundred times what the shipped
+/// arms lag in a run (docs/robots.md).
+pub const LAG_ONSET: f64 = 1e-2;
 
 /// The holding torques when the lag passes [`LAG_ONSET`], and the effort limits.
 struct LagScratch {
