@@ -8,86 +8,32 @@
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
+
+mod common;
+use common::{json, tpm};
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("check_limits_lag");
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
-fn tpm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tpm"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
-}
-
-fn stdout(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn json(out: &Output) -> Value {
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "{e}: {}\n{}",
-            stdout(out),
-            String::from_utf8_lossy(&out.stderr)
-        )
-    })
+    common::tmp("check_limits_lag", name)
 }
 
 /// The LWR4 with `joint_2` rated half the torque holding it at `q0` takes.
 fn weak_lwr4(q0: &[f64]) -> PathBuf {
-    let robot = kinematics::load_urdf(&fixtures::lwr4_path()).unwrap();
-    let chain = kinematics::Chain::from_robot(&robot, "link_0", "flange").unwrap();
-    let needed = sim::holding_torques(&robot, &chain, q0, [0.0, 0.0, -9.81]).unwrap()[1].abs();
-    let shipped = fixtures::lwr4_urdf();
-    let marker = r#"effort="176.0""#;
-    let second = shipped.match_indices(marker).nth(1).unwrap().0;
-    let mut weak = shipped.clone();
-    weak.replace_range(
-        second..second + marker.len(),
-        &format!(r#"effort="{:.3}""#, 0.5 * needed),
-    );
     let path = tmp("lwr4_weak.urdf");
-    std::fs::write(&path, weak).unwrap();
+    std::fs::write(&path, common::weak_lwr4(q0).weak).unwrap();
     path
 }
 
 /// A scene of the LWR4 at `robot` on the Rapier arm for `duration` s.
 fn scene(name: &str, robot: &Path, duration: f64) -> PathBuf {
-    let text = format!(
-        r#"name = "{name}"
-robot = "{}"
-q0 = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0]
-duration = {duration}
-dt = 0.001
-physics = "rapier"
-output = "unused.mcap"
-
-[trajectory]
-type = "linear"
-to = [0.3, 0.0, 0.8]
-duration = 1.0
-
-[controller]
-elevation_axis = "off"
-policy = "on-danger"
-solver = "tpm"
-kp_ee = 4.0
-kp_elevation = 2.0
-critical = 0.1
-dangerous = 0.2
-repulsion_ee = {{ v_max = 0.5, rho = 0.25, alpha = 6.0 }}
-repulsion_cp = {{ v_max = 0.5, rho = 0.25, alpha = 6.0 }}
-"#,
-        robot.display()
-    );
     let path = tmp(&format!("{name}.toml"));
-    std::fs::write(&path, text).unwrap();
+    let controller = r#"elevation_axis = "off""#;
+    common::lwr4_scene(&path, robot, "", controller, duration, "rapier");
     path
+}
+
+fn stdout(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 /// Runs `scene` (with `extra` arguments) to a log and a summary; both paths' stem is `name`.
@@ -146,7 +92,7 @@ fn agrees_with_the_run(check: &Value, summary: &Value) -> usize {
 
 #[test]
 fn a_weak_arm_lagging_its_command_is_said_with_the_lag_the_run_measured() {
-    let q0 = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
+    let q0 = common::Q0;
     let robot = weak_lwr4(&q0);
 
     // Half a second: the arm sags, the command stays within the limits; the lag is the run's.
@@ -225,7 +171,7 @@ fn a_weak_arm_lagging_its_command_is_said_with_the_lag_the_run_measured() {
     // The same log without /joint_states: the table of before, no lag, no measured line.
     let bytes = std::fs::read(&log).unwrap();
     let bare = tmp("weak_long_bare.mcap");
-    std::fs::write(&bare, without_topic(&bytes, "/joint_states")).unwrap();
+    std::fs::write(&bare, fixtures::mcap_without_topic(&bytes, "/joint_states")).unwrap();
     let ((bare_table, bare_code), bare_out) = check(&bare);
     assert_eq!(bare_code, code);
     let expected: String = table
@@ -263,22 +209,4 @@ fn a_seed_scene_arm_follows_its_command_and_no_lag_is_said() {
         let lag = j["lag_max"].as_f64().unwrap();
         assert!(lag > 0.0 && lag < 1e-3, "{j}");
     }
-}
-
-/// `bytes` (an MCAP log) without the messages of `topic`, metadata and every other message kept.
-fn without_topic(bytes: &[u8], topic: &str) -> Vec<u8> {
-    let mut out = mcap::Writer::new(std::io::Cursor::new(Vec::new())).unwrap();
-    for record in mcap::read::LinearReader::new(bytes).unwrap() {
-        if let mcap::records::Record::Metadata(m) = record.unwrap() {
-            out.write_metadata(&m).unwrap();
-        }
-    }
-    for message in mcap::MessageStream::new(bytes).unwrap() {
-        let message = message.unwrap();
-        if message.channel.topic != topic {
-            out.write(&message).unwrap();
-        }
-    }
-    out.finish().unwrap();
-    out.into_inner().into_inner()
 }

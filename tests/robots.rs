@@ -15,17 +15,11 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("robots");
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+mod common;
+use common::tpm;
 
-fn tpm(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_tpm"))
-        .args(args)
-        .output()
-        .expect("run tpm")
+fn tmp(name: &str) -> PathBuf {
+    common::tmp("robots", name)
 }
 
 /// Every message of `topic`, decoded as `M`.
@@ -209,38 +203,10 @@ fn shipped_scenes_resolve_their_links_and_run_without_contact() {
     }
 }
 
-/// A scene file in the temporary folder that names `robot` absolutely.
+/// A scene file in the temporary folder that names `robot` absolutely (10 ms, no physics).
 fn scene_file(name: &str, robot: &Path, extra_top: &str, controller: &str) -> PathBuf {
-    let text = format!(
-        r#"name = "{name}"
-robot = "{}"
-{extra_top}
-q0 = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0]
-duration = 0.01
-dt = 0.001
-physics = "none"
-output = "unused.mcap"
-
-[trajectory]
-type = "linear"
-to = [0.3, 0.0, 0.8]
-duration = 1.0
-
-[controller]
-{controller}
-policy = "on-danger"
-solver = "tpm"
-kp_ee = 4.0
-kp_elevation = 2.0
-critical = 0.1
-dangerous = 0.2
-repulsion_ee = {{ v_max = 0.5, rho = 0.25, alpha = 6.0 }}
-repulsion_cp = {{ v_max = 0.5, rho = 0.25, alpha = 6.0 }}
-"#,
-        robot.display()
-    );
     let path = tmp(&format!("{name}.toml"));
-    std::fs::write(&path, text).unwrap();
+    common::lwr4_scene(&path, robot, extra_top, controller, 0.01, "none");
     path
 }
 
@@ -434,21 +400,12 @@ fn an_obstacle_inside_a_mesh_link_at_t0_is_refused_and_one_pushed_in_counts_cont
 /// small.
 #[test]
 fn an_arm_too_weak_to_hold_itself_is_warned_of_and_its_lag_reported() {
-    let (robot, chain) = {
-        let robot = kinematics::load_urdf(&fixtures::lwr4_path()).unwrap();
-        let chain = kinematics::Chain::from_robot(&robot, "link_0", "flange").unwrap();
-        (robot, chain)
-    };
-    let q0 = [0.2, -0.7, 0.1, -0.85, 1.5, 1.0, 0.0];
-    let needed = sim::holding_torques(&robot, &chain, &q0, [0.0, 0.0, -9.81]).unwrap()[1].abs();
-    let shipped = fixtures::lwr4_urdf();
-    let marker = r#"effort="176.0""#;
-    let second = shipped.match_indices(marker).nth(1).unwrap().0;
-    let mut weak = shipped.clone();
-    weak.replace_range(
-        second..second + marker.len(),
-        &format!(r#"effort="{:.3}""#, 0.5 * needed),
-    );
+    let common::WeakLwr4 {
+        shipped,
+        weak,
+        at: second,
+        needed,
+    } = common::weak_lwr4(&common::Q0);
     let joint_line = shipped[..second]
         .rfind("<joint ")
         .map(|at| shipped[..at].matches('\n').count() + 1)
@@ -457,17 +414,9 @@ fn an_arm_too_weak_to_hold_itself_is_warned_of_and_its_lag_reported() {
     for (name, urdf, warned) in [("shipped", &shipped, false), ("weak", &weak, true)] {
         let path = tmp(&format!("lwr4_{name}.urdf"));
         std::fs::write(&path, urdf).unwrap();
-        let scene = scene_file(
-            &format!("hold_{name}"),
-            &path,
-            "",
-            r#"elevation_axis = "off""#,
-        );
-        let text = std::fs::read_to_string(&scene)
-            .unwrap()
-            .replace("duration = 0.01", "duration = 0.5")
-            .replace(r#"physics = "none""#, r#"physics = "rapier""#);
-        std::fs::write(&scene, text).unwrap();
+        let scene = tmp(&format!("hold_{name}.toml"));
+        let controller = r#"elevation_axis = "off""#;
+        common::lwr4_scene(&scene, &path, "", controller, 0.5, "rapier");
         let json = tmp(&format!("hold_{name}.json"));
         let out = tpm(&[
             "run",

@@ -634,24 +634,6 @@ fn tf_composes_to_the_forward_kinematics_of_the_logged_joint_states() {
     assert!(((last - first).y - 0.1 * run.times[TICKS - 1]).abs() < 1e-12);
 }
 
-/// `bytes` (an MCAP log) without the messages of `topic`, metadata and every other message kept.
-fn without_topic(bytes: &[u8], topic: &str) -> Vec<u8> {
-    let mut out = mcap::Writer::new(std::io::Cursor::new(Vec::new())).unwrap();
-    for record in mcap::read::LinearReader::new(bytes).unwrap() {
-        if let mcap::records::Record::Metadata(m) = record.unwrap() {
-            out.write_metadata(&m).unwrap();
-        }
-    }
-    for message in mcap::MessageStream::new(bytes).unwrap() {
-        let message = message.unwrap();
-        if message.channel.topic != topic {
-            out.write(&message).unwrap();
-        }
-    }
-    out.finish().unwrap();
-    out.into_inner().into_inner()
-}
-
 #[test]
 fn the_command_log_reads_each_ticks_measured_positions_from_joint_states() {
     let path = out_path("measured");
@@ -666,7 +648,7 @@ fn the_command_log_reads_each_ticks_measured_positions_from_joint_states() {
 
     // Without /joint_states: no measured positions, the rest as before.
     let bytes = std::fs::read(&path).unwrap();
-    let stripped = without_topic(&bytes, "/joint_states");
+    let stripped = fixtures::mcap_without_topic(&bytes, "/joint_states");
     let bare = record::CommandLog::from_bytes(&path, &stripped).unwrap();
     assert_eq!(bare.measured_q, None);
     assert_eq!(
