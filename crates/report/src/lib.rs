@@ -245,6 +245,7 @@ pub fn run_all(
         source,
     })?;
     let mut prepared = Vec::with_capacity(specs.len());
+    let mut models: Vec<(String, sim::ArmModel)> = Vec::new();
     for spec in specs {
         let path = options.scenes.join(format!("{}.toml", spec.scene));
         let scene = Scene::load(&path).map_err(|e| ReportError::Scene {
@@ -262,10 +263,20 @@ pub fn run_all(
             record: true,
             transition: options.transition,
         };
-        let p = Prepared::new(scene, &run_options).map_err(|source| ReportError::Scene {
+        // A scene's runs share its physics arm (a mesh arm's collision shapes take most of
+        // its start-up).
+        let built = models.iter().find(|(name, _)| *name == spec.scene);
+        let p = match built {
+            Some((_, model)) => Prepared::with_model(scene, &run_options, model),
+            None => Prepared::new(scene, &run_options),
+        }
+        .map_err(|source| ReportError::Scene {
             scene: spec.scene.clone(),
             source,
         })?;
+        if built.is_none() {
+            models.push((spec.scene.clone(), p.model.clone()));
+        }
         prepared.push((spec.clone(), label, Mutex::new(Some(p))));
     }
 
