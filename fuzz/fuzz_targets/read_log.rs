@@ -9,5 +9,10 @@ use std::path::Path;
 fuzz_target!(|data: &[u8]| {
     if let Ok(log) = record::CommandLog::from_bytes(Path::new("fuzz.mcap"), data) {
         assert_eq!(log.t.len(), log.commanded.len(), "one command a tick");
+        if let Some(q) = &log.measured_q {
+            assert_eq!(q.len(), log.t.len(), "one measured position set a tick");
+            let joints = log.joint_names.len();
+            assert!(q.iter().all(|row| row.len() == joints), "one position a joint");
+        }
     }
 });
