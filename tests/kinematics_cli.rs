@@ -127,6 +127,32 @@ fn text_output_lists_every_link_and_point() {
     );
 }
 
+/// The README: `tpm kinematics` prints "the joint names (column order)". The text output names
+/// them on its first line even with no `--point` or `--frame`, so that a user can tell which
+/// value of `--q` goes to which joint.
+#[test]
+fn text_output_names_the_joints_in_the_order_of_q_first() {
+    let out = tpm(&[&lwr4(), "--q", "0,0,0,0,0,0,0"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let names: Vec<String> = (1..=7).map(|i| format!("joint_{i}")).collect();
+    assert_eq!(
+        text.lines().next(),
+        Some(
+            format!(
+                "joints (the order of --q and of the Jacobian columns): {}",
+                names.join(", ")
+            )
+            .as_str()
+        ),
+        "{text}"
+    );
+}
+
 #[test]
 fn base_and_tip_select_a_sub_chain() {
     let out = tpm(&[

@@ -284,6 +284,11 @@ fn render_text(output: &Output) -> String {
         .map(|f| f.link.len())
         .max()
         .unwrap_or(0);
+    let joints = output.joints.join(", ");
+    let _ = writeln!(
+        s,
+        "joints (the order of --q and of the Jacobian columns): {joints}"
+    );
     let _ = writeln!(s, "frames (world position [m]; rotation matrix rows):");
     for f in &output.frames {
         let _ = writeln!(s, "  {:width$}  position {}", f.link, row(&f.position));
@@ -292,7 +297,6 @@ fn render_text(output: &Output) -> String {
             let _ = writeln!(s, "  {:width$}  {label:8} {}", "", row(r));
         }
     }
-    let joints = output.joints.join(", ");
     if !output.points.is_empty() {
         let _ = writeln!(s, "points (jacobian columns: {joints}):");
         for p in &output.points {
