@@ -656,3 +656,27 @@ fn printed_resolution_is_half_the_last_digit() {
     assert!((resolution("5.7845e-5") - 0.5e-9).abs() < 1e-24);
     assert_eq!(resolution("12"), 0.5);
 }
+
+/// docs/report.md: the font is `TPM_FONT` if set. A `TPM_FONT` that names no readable file is
+/// not used; `tpm report` says so (naming the path) instead of silently drawing with another
+/// font, and goes on.
+#[test]
+fn report_warns_of_a_tpm_font_it_cannot_read() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("report_cli_font");
+    let _ = std::fs::remove_dir_all(&out);
+    let font = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("no-such-font.ttf");
+    let output = Command::new(env!("CARGO_BIN_EXE_tpm"))
+        .env("TPM_FONT", &font)
+        .args(["report", "--duration", "0.01", "--physics", "none"])
+        .arg("--scenes")
+        .arg(Path::new(root).join("scenes"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    let warning = format!("warning: TPM_FONT={}: cannot read it", font.display());
+    assert!(stderr.contains(&warning), "`{warning}` not in: {stderr}");
+}

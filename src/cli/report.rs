@@ -78,8 +78,24 @@ fn check(args: &Args) -> Result<(), CliError> {
 /// Simulated time of one report run: its figures keep every tick in memory.
 pub const MAX_REPORT_DURATION: f64 = 600.0;
 
+/// A `TPM_FONT` that cannot be read is passed over for the default fonts: say so, once,
+/// before anything runs, so that a misspelt path does not go unnoticed.
+fn warn_of_an_unreadable_tpm_font() {
+    let Some(font) = std::env::var_os("TPM_FONT") else {
+        return;
+    };
+    if let Err(e) = std::fs::File::open(&font) {
+        note(&format!(
+            "warning: TPM_FONT={}: cannot read it ({e}); the figures use the first default font \
+             found (DejaVu Sans, Liberation Sans) instead\n",
+            PathBuf::from(font).display()
+        ));
+    }
+}
+
 pub fn main(args: Args) -> Result<(), CliError> {
     check(&args)?;
+    warn_of_an_unreadable_tpm_font();
     let options = ReportOptions {
         out: args.out.clone(),
         scenes: args.scenes.clone(),
