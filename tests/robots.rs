@@ -293,7 +293,7 @@ fn controller_link_keys_default_to_the_lwr4_and_name_their_line_when_wrong() {
 }
 
 #[test]
-fn a_missing_mesh_is_refused_with_the_urdf_its_line_and_the_path_tried() {
+fn a_missing_mesh_is_refused_at_the_scenes_package_dirs_with_the_urdf_line_and_the_path_tried() {
     let urdf = std::fs::read_to_string(root().join("robots/panda_description/urdf/panda.urdf"))
         .unwrap()
         .replace("collision/link3.stl", "collision/link3-missing.stl");
@@ -311,6 +311,8 @@ fn a_missing_mesh_is_refused_with_the_urdf_its_line_and_the_path_tried() {
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     let tried = root().join("robots/panda_description/meshes/collision/link3-missing.stl");
     for needle in [
+        // The scene's `package_dirs` line (line 3: `extra_top`), where the folders are given.
+        format!("{}:3:", scene.display()),
         robot.display().to_string(),
         format!("line {line}"),
         tried.display().to_string(),

@@ -111,7 +111,7 @@ impl Prepared {
             &robot_path,
             &kinematics::PackageDirs::new(scene.package_dirs.clone()),
         )
-        .map_err(SimError::Mesh)?;
+        .map_err(|e| mesh_error(&scene, e))?;
         let chain = scene_chain(&scene, &robot)?;
         if scene.q0.is_empty() {
             scene.q0 = crate::scene::default_q0(&chain);
@@ -503,6 +503,18 @@ fn load_robot(scene: &Scene) -> Result<(Robot, String), SimError> {
     })?;
     let robot = kinematics::parse_urdf(&text).map_err(|e| robot_error(e.located(path)))?;
     Ok((robot, text))
+}
+
+/// A mesh of the URDF that cannot be loaded, at the scene's `package_dirs` line (where the
+/// folders searched are given; its `robot` line without one), with the URDF's `<mesh>` line and
+/// every path tried.
+fn mesh_error(scene: &Scene, e: kinematics::UrdfError) -> SimError {
+    let span = if scene.spans.package_dirs.is_empty() {
+        &scene.spans.robot
+    } else {
+        &scene.spans.package_dirs
+    };
+    scene.error_at(span, format!("robot {e}")).into()
 }
 
 /// A massless moving link (or one whose inertia no body has) at the scene's `robot` line and
