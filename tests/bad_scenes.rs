@@ -226,3 +226,41 @@ fn bad_limits_section() {
         "unknown field `jerks`",
     );
 }
+
+/// A key of a table-valued controller key, misspelt or missing, is named; a value of the wrong
+/// kind says what the key takes, not the parser's internal type names ("data did not match any
+/// variant of untagged enum", "expected struct DampingFile", as they said before).
+#[test]
+fn table_valued_keys_say_what_is_wrong_inside_them() {
+    let s = seed();
+    let damping = s.lines().find(|l| l.starts_with("damping =")).unwrap();
+    let cases = [
+        (
+            r#"elevation_axis = { from = "link_5" }"#,
+            "missing field `to`",
+        ),
+        (
+            r#"elevation_axis = { from = "link_5", tu = "link_6" }"#,
+            "unknown field `tu`, expected `from` or `to`",
+        ),
+        (
+            "elevation_axis = 3",
+            r#"expected "off" or a table { from = "LINK", to = "LINK" }"#,
+        ),
+        (
+            "damping = 0.07",
+            "expected a table: damping = { lambda_max = ..., sigma_threshold = ... }",
+        ),
+        (
+            "damping = { lambda = 0.1 }",
+            "unknown field `lambda`, expected `lambda_max` or `sigma_threshold`",
+        ),
+    ];
+    for (i, (key, expected)) in cases.iter().enumerate() {
+        let text = s
+            .replace(&format!("{damping}\n"), "")
+            .replace("[controller]\n", &format!("[controller]\n{key}\n"));
+        let line = line_of(&text, key);
+        assert_bad(&format!("table_key_{i}"), &text, Some(line), expected);
+    }
+}

@@ -387,7 +387,10 @@ struct RepulsionFile {
 /// `lambda_max` absent: the default's; `sigma_threshold` absent: sqrt(2) lambda_max
 /// ([`Damping::with_lambda_max`]).
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(
+    deny_unknown_fields,
+    expecting = "a table: damping = { lambda_max = ..., sigma_threshold = ... }"
+)]
 struct DampingFile {
     #[serde(default)]
     lambda_max: Option<f64>,
@@ -444,11 +447,35 @@ struct AxisFile {
     to: String,
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(untagged)]
+#[derive(Debug)]
 enum ElevationAxisFile {
     Off(String),
     Between(AxisFile),
+}
+
+/// `"off"` or `{ from, to }`; unlike `#[serde(untagged)]` it keeps the table's own errors (a
+/// missing or misspelt key).
+impl<'de> Deserialize<'de> for ElevationAxisFile {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Axis;
+        impl<'de> serde::de::Visitor<'de> for Axis {
+            type Value = ElevationAxisFile;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("\"off\" or a table { from = \"LINK\", to = \"LINK\" }")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Self::Value, E> {
+                Ok(ElevationAxisFile::Off(v.to_string()))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<Self::Value, A::Error> {
+                AxisFile::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+                    .map(ElevationAxisFile::Between)
+            }
+        }
+        d.deserialize_any(Axis)
+    }
 }
 
 #[derive(Debug, Default, Deserialize)]
