@@ -181,8 +181,8 @@ fn bad_files_and_arguments_exit_2_with_the_place_of_the_fault() {
     assert_input_error(
         &[&short],
         &[
-            "short_row.json",
-            "task 1 (\"elbow\")",
+            // The task's object: line 2, after 12 spaces.
+            "short_row.json:2:13: task 1 (\"elbow\")",
             "row 1",
             "2 entries",
             "n = 3",
@@ -193,7 +193,10 @@ fn bad_files_and_arguments_exit_2_with_the_place_of_the_fault() {
         "b_len.json",
         r#"{"n": 2, "tasks": [{"A": [[1, 2]], "b": [1, 2]}]}"#,
     );
-    assert_input_error(&[&b_len], &["b_len.json", "task 0", "1 rows", "2 entries"]);
+    assert_input_error(
+        &[&b_len],
+        &["b_len.json:1:20: task 0", "1 rows", "2 entries"],
+    );
 
     let empty = scratch("empty.json", r#"{"n": 2, "tasks": []}"#);
     assert_input_error(&[&empty], &["empty.json", "empty"]);

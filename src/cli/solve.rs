@@ -104,6 +104,13 @@ fn load(path: &Path) -> Result<StackJson, CliError> {
             column,
             message,
         } if line > 0 => CliError::input(format!("{file}:{line}:{column}: {message}")),
+        StackJsonError::Task {
+            line,
+            column,
+            task,
+            message,
+            ..
+        } if line > 0 => CliError::input(format!("{file}:{line}:{column}: {task}: {message}")),
         e => CliError::input(format!("{file}: {e}")),
     })
 }

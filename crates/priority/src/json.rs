@@ -32,9 +32,13 @@ pub enum StackJsonError {
     /// No task.
     #[error("\"tasks\" is empty")]
     NoTasks,
-    /// A task whose rows do not fit the stack.
-    #[error("{task}: {message}")]
+    /// A task whose rows do not fit the stack, at the task's place in the text (its `{`).
+    #[error("{}{task}: {message}", place(*line, *column))]
     Task {
+        /// Line of the task's object (0 when unknown).
+        line: usize,
+        /// Column of the task's object (0 when unknown).
+        column: usize,
         /// `task K ("name")`.
         task: String,
         /// What was wrong.
@@ -149,6 +153,38 @@ impl StackJson {
     }
 }
 
+/// `line L, column C: `, or nothing when the place is unknown (line 0).
+fn place(line: usize, column: usize) -> String {
+    if line > 0 {
+        format!("line {line}, column {column}: ")
+    } else {
+        String::new()
+    }
+}
+
+/// Where task `k`'s object starts in `text`, 1-based line and column (in characters); (0, 0)
+/// when it cannot be found. Read again only for an error: the stack's own parse keeps no places.
+fn task_place(text: &str, k: usize) -> (usize, usize) {
+    #[derive(Deserialize)]
+    struct Tasks<'a> {
+        #[serde(borrow)]
+        tasks: Vec<&'a serde_json::value::RawValue>,
+    }
+    let Ok(file) = serde_json::from_str::<Tasks>(text) else {
+        return (0, 0);
+    };
+    let Some(offset) = file.tasks.get(k).and_then(|raw| {
+        let at = (raw.get().as_ptr() as usize).checked_sub(text.as_ptr() as usize)?;
+        (at <= text.len() && text.is_char_boundary(at)).then_some(at)
+    }) else {
+        return (0, 0);
+    };
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
 fn label(names: &[Option<String>], k: usize) -> String {
     match names.get(k).and_then(Option::as_deref) {
         Some(name) => format!("task {k} ({name:?})"),
@@ -182,9 +218,14 @@ pub fn parse_stack_json(text: &str) -> Result<StackJson, StackJsonError> {
     let m: usize = parsed.tasks.iter().map(|t| t.a.len()).sum();
     let mut stack = Stack::new(n, m, parsed.tasks.len());
     for (k, task) in parsed.tasks.iter().enumerate() {
-        let at = |message: String| StackJsonError::Task {
-            task: label(&names, k),
-            message,
+        let at = |message: String| {
+            let (line, column) = task_place(text, k);
+            StackJsonError::Task {
+                line,
+                column,
+                task: label(&names, k),
+                message,
+            }
         };
         if task.a.is_empty() {
             return Err(at("\"A\" has no rows".into()));
