@@ -535,3 +535,36 @@ fn an_impossible_inertia_is_refused_only_on_a_link_the_physics_arm_moves() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// A third-party arm's link and joint names run longer than the LWR4's: the summary's tables
+/// widen their first column to the longest name, so every row of a table keeps its columns
+/// (each line of a table as long as its header).
+#[test]
+fn the_summary_tables_keep_their_columns_for_long_names() {
+    let long = "a_control_point_named_like_a_vendor_link";
+    let scene = tmp("long_names.toml");
+    let controller = format!(r#"control_points = [{{ name = "{long}", link = "link_4" }}]"#);
+    common::lwr4_scene(
+        &scene,
+        &fixtures::lwr4_path(),
+        "",
+        &controller,
+        0.01,
+        "none",
+    );
+    let out = tpm(&["run", scene.to_str().unwrap(), "--no-log"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    for header in ["point ", "task "] {
+        let table: Vec<&str> = stdout
+            .lines()
+            .skip_while(|l| !l.starts_with(header))
+            .take_while(|l| !l.is_empty())
+            .collect();
+        assert!(table.iter().any(|l| l.starts_with(long)), "{stdout}");
+        let width = table[0].chars().count();
+        for line in &table {
+            assert_eq!(line.chars().count(), width, "`{line}` in\n{stdout}");
+        }
+    }
+}

@@ -566,9 +566,15 @@ impl Summary {
                 ""
             }
         );
+        // Each table's first column as wide as its longest name (a third-party arm's link and
+        // joint names run longer than the LWR4's).
+        let width = |names: &mut dyn Iterator<Item = &str>, least: usize| {
+            names.map(|n| n.chars().count()).fold(least, usize::max)
+        };
+        let w = width(&mut self.points.iter().map(|p| p.name.as_str()), 14);
         let _ = writeln!(
             s,
-            "\n{:<14} {:>12} {:>8} {:>14} {:>14}",
+            "\n{:<w$} {:>12} {:>8} {:>14} {:>14}",
             "point", "min dist [m]", "at [s]", "dangerous [s]", "critical [s]"
         );
         for p in &self.points {
@@ -578,19 +584,20 @@ impl Summary {
             };
             let _ = writeln!(
                 s,
-                "{:<14} {:>12} {:>8} {:>14.3} {:>14.3}",
+                "{:<w$} {:>12} {:>8} {:>14.3} {:>14.3}",
                 p.name, d, at, p.time_dangerous, p.time_critical
             );
         }
+        let w = width(&mut self.tasks.iter().map(|t| t.name.as_str()), 14);
         let _ = writeln!(
             s,
-            "\n{:<14} {:<12} {:>12} {:>12} {:>12} {:>10}",
+            "\n{:<w$} {:<12} {:>12} {:>12} {:>12} {:>10}",
             "task", "type", "error max", "rms", "final", "in stack"
         );
         for t in &self.tasks {
             let _ = writeln!(
                 s,
-                "{:<14} {:<12} {:>12} {:>12} {:>12} {:>9.3}s",
+                "{:<w$} {:<12} {:>12} {:>12} {:>12} {:>9.3}s",
                 t.name,
                 t.kind,
                 format!("{:.3e} {}", t.error.max, t.unit),
@@ -599,15 +606,16 @@ impl Summary {
                 t.time_in_stack
             );
         }
+        let w = width(&mut self.joint_rates.iter().map(|r| r.joint.as_str()), 10);
         let _ = writeln!(
             s,
-            "\n{:<10} {:>12} {:>12} {:>12} {:>8}",
+            "\n{:<w$} {:>12} {:>12} {:>12} {:>8}",
             "joint", "peak [r/s]", "rms [r/s]", "limit [r/s]", "peak %"
         );
         for r in &self.joint_rates {
             let _ = writeln!(
                 s,
-                "{:<10} {:>12.4} {:>12.4} {:>12.4} {:>7.1}%",
+                "{:<w$} {:>12.4} {:>12.4} {:>12.4} {:>7.1}%",
                 r.joint,
                 r.peak,
                 r.rms,
