@@ -209,53 +209,49 @@ struct JointLag {
     beyond: usize,
 }
 
-/// Per joint, the lag of the measured positions behind the command integrated as
-/// [`StreamCheck`] integrates it (`q0` at the first tick, then each command held from its tick
-/// to the next; `period` when two ticks share a time); `None` without measured positions.
-fn lags(
+impl JointLag {
+    const NONE: JointLag = JointLag {
+        max: 0.0,
+        time: 0.0,
+        q_min: f64::INFINITY,
+        q_max: f64::NEG_INFINITY,
+        beyond: 0,
+    };
+
+    /// The tick at time `t`: the command integrated to it `q` ([`StreamCheck::q`]) against the
+    /// measured position `m`, the joint's limits `l`.
+    fn add(&mut self, t: f64, q: f64, m: f64, l: &LimitValues) {
+        let lag = (q - m).abs();
+        if lag > self.max {
+            self.max = lag;
+            self.time = t;
+        }
+        self.q_min = self.q_min.min(m);
+        self.q_max = self.q_max.max(m);
+        if l.beyond_position(m) {
+            self.beyond += 1;
+        }
+    }
+}
+
+/// The log's commands through `check`, and per joint the lag of the measured positions behind
+/// the command as `check` integrates it; `None` without measured positions.
+fn check_and_lags(
     log: &CommandLog,
     limits: &[LimitValues],
-    q0: &[f64],
-    period: f64,
+    check: &mut StreamCheck,
 ) -> Option<Vec<JointLag>> {
-    let measured = log.measured_q.as_ref()?;
-    let mut out: Vec<JointLag> = q0
-        .iter()
-        .map(|_| JointLag {
-            max: 0.0,
-            time: 0.0,
-            q_min: f64::INFINITY,
-            q_max: f64::NEG_INFINITY,
-            beyond: 0,
-        })
-        .collect();
-    let mut q = q0.to_vec();
-    let tol = |l: f64| l.abs() * control::joint_limits::CHECK_RTOL;
-    for (i, (&t, m)) in log.t.iter().zip(measured).enumerate() {
-        if i > 0 {
-            let h = if t > log.t[i - 1] {
-                t - log.t[i - 1]
-            } else {
-                period
-            };
-            for (qj, v) in q.iter_mut().zip(&log.commanded[i - 1]) {
-                *qj += v * h;
-            }
-        }
-        for (((j, &qj), &mj), l) in out.iter_mut().zip(&q).zip(m).zip(limits) {
-            let lag = (qj - mj).abs();
-            if lag > j.max {
-                j.max = lag;
-                j.time = t;
-            }
-            j.q_min = j.q_min.min(mj);
-            j.q_max = j.q_max.max(mj);
-            if mj < l.lower - tol(l.lower) || mj > l.upper + tol(l.upper) {
-                j.beyond += 1;
+    let measured = log.measured_q.as_ref();
+    let mut lags = measured.map(|_| vec![JointLag::NONE; limits.len()]);
+    for (i, (&t, u)) in log.t.iter().zip(&log.commanded).enumerate() {
+        check.push(t, u);
+        if let (Some(lags), Some(m)) = (lags.as_mut(), measured) {
+            for (((lag, &q), &mj), l) in lags.iter_mut().zip(check.q()).zip(&m[i]).zip(limits) {
+                lag.add(t, q, mj, l);
             }
         }
     }
-    Some(out)
+    lags
 }
 
 /// Everything check-limits reports on a log.
@@ -300,9 +296,7 @@ pub fn main(args: Args) -> Result<(), CliError> {
         ))
     })?;
     let mut check = StreamCheck::new(&src.limits, &src.q0, period);
-    for (t, u) in log.t.iter().zip(&log.commanded) {
-        check.push(*t, u);
-    }
+    let lag = check_and_lags(&log, &src.limits, &mut check);
     let count = |v: &[bool]| v.iter().filter(|b| **b).count();
     let report = Report {
         path: &args.log,
@@ -314,7 +308,7 @@ pub fn main(args: Args) -> Result<(), CliError> {
         scaled: count(&log.task_scaled),
         reorderings: count(&log.order_changed),
         step: log.largest_step_at_reordering(),
-        lag: lags(&log, &src.limits, &src.q0, period),
+        lag,
     };
     if args.json {
         println!(

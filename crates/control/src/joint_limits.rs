@@ -81,6 +81,13 @@ pub struct LimitValues {
 }
 
 impl LimitValues {
+    /// Whether position `q` is beyond `[lower, upper]` by more than the check's rounding
+    /// ([`CHECK_RTOL`] of the bound).
+    pub fn beyond_position(&self, q: f64) -> bool {
+        let tol = |l: f64| l.abs() * CHECK_RTOL;
+        q < self.lower - tol(self.lower) || q > self.upper + tol(self.upper)
+    }
+
     /// No limit at all.
     pub const UNLIMITED: LimitValues = LimitValues {
         lower: f64::NEG_INFINITY,
@@ -392,9 +399,8 @@ impl StreamCheck {
                 c.qddot_after_first = c.qddot_after_first.max(a.abs());
             }
             c.qdddot = c.qdddot.max(jerk.abs());
-            let tol = |l: f64| l.abs() * CHECK_RTOL;
             let mut bad = false;
-            if q < c.limit.lower - tol(c.limit.lower) || q > c.limit.upper + tol(c.limit.upper) {
+            if c.limit.beyond_position(q) {
                 c.position_violations += 1;
                 bad = true;
             }
@@ -439,6 +445,11 @@ impl StreamCheck {
     /// Whether a robot with these limits accepts the whole stream.
     pub fn accepted(&self) -> bool {
         self.joints.iter().all(JointCheck::accepted)
+    }
+
+    /// The command integrated up to the last tick pushed (`q0` before the second).
+    pub fn q(&self) -> &[f64] {
+        &self.q
     }
 }
 
