@@ -9,6 +9,15 @@ use nalgebra::{
     Vector3,
 };
 
+#[cfg(target_arch = "x86_64")]
+mod jacobian_lanes;
+
+/// Whether [`forward_kinematics`] takes the fixed-size path for `chain` (and so fills
+/// `KinematicsData::lanes`, which the position Jacobians then read on SSE2).
+fn fixed_size(chain: &Chain) -> bool {
+    chain.all_revolute_z && matches!(chain.dof(), 6 | 7)
+}
+
 /// World pose of every frame of `chain` at configuration `q`, and the world axis a_j and
 /// origin o_j of every moving joint (kept in `data` for the Jacobians):
 /// oMb_(j+1) = oMb_j · originMj · M_j(q_j), with M_j = Rot(axis, q_j) or Trans(q_j axis).
@@ -86,7 +95,8 @@ fn any_chain(chain: &Chain, data: &mut KinematicsData, q: &[f64]) {
 /// (+0, +0, +0) for a finite `rot` (every product in it is a signed zero and the last term
 /// adds +0) and NaN for a NaN one, which is what `rot.w - rot.w` gives (`rot`'s components are
 /// all finite or all NaN: a NaN half angle makes all four of `m` NaN), so
-/// `pos + rot * 0 == pos + (rot.w - rot.w)` bit for bit, -0 + +0 = +0 included.
+/// `pos + rot * 0 == pos + (rot.w - rot.w)` bit for bit, -0 + +0 = +0 included. Each axis and
+/// origin is also stored into `data.lanes`, for the position Jacobians.
 fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q: &[f64; N]) {
     let half: [(f64, f64); N] = std::array::from_fn(|j| (0.5 * q[j]).sin_cos());
     let joints: &[_; N] = chain.joints.as_slice().try_into().expect("N joints");
@@ -101,6 +111,7 @@ fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q:
         .as_mut_slice()
         .try_into()
         .expect("N origins");
+    let lanes = &mut data.lanes;
     let frames = chain.frames.as_slice();
     let world = &mut data.frames_world[..frames.len()];
     let is_body = &chain.frame_is_body[..frames.len()];
@@ -129,6 +140,7 @@ fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q:
         rot = UnitQuaternion::new_unchecked(turned);
         pos = joint_pos;
         axes[j] = axis;
+        lanes.set(j, &axis, &joint_pos);
         while f < frames.len() && frames[f].moved_by == j + 1 {
             world[f] = place_frame(is_body[f], &frames[f].offset_local, &rot, &pos);
             f += 1;
@@ -293,6 +305,17 @@ fn place(chain: &Chain, f: usize, rot: &UnitQuaternion<f64>, pos: &Vector3<f64>)
 
 /// World position of the point `p_local` given in `frame`: oMf · p_local.
 pub fn point_world(
+    chain: &Chain,
+    data: &KinematicsData,
+    frame: FrameId,
+    p_local: &Vector3<f64>,
+) -> Point3<f64> {
+    point_world_at(chain, data, frame, p_local)
+}
+
+/// [`point_world`]'s body, inlined into it and into [`point_jacobian`].
+#[inline(always)]
+fn point_world_at(
     _chain: &Chain,
     data: &KinematicsData,
     frame: FrameId,
@@ -320,13 +343,25 @@ pub fn point_jacobian(
     p_local: &Vector3<f64>,
     out: &mut Matrix3xX<f64>,
 ) {
-    let p = point_world(chain, data, frame, p_local);
-    point_jacobian_world(chain, data, frame, &p, out);
+    let p = point_world_at(chain, data, frame, p_local);
+    point_jacobian_at(chain, data, frame, &p, out);
 }
 
 /// As [`point_jacobian`], for the point `p_world` given in world coordinates and moving with
 /// `frame` (e.g. a closest point on a link found by a distance query).
 pub fn point_jacobian_world(
+    chain: &Chain,
+    data: &KinematicsData,
+    frame: FrameId,
+    p_world: &Point3<f64>,
+    out: &mut Matrix3xX<f64>,
+) {
+    point_jacobian_at(chain, data, frame, p_world, out);
+}
+
+/// [`point_jacobian_world`]'s body, inlined into it and into [`point_jacobian`] (one call each).
+#[inline(always)]
+fn point_jacobian_at(
     chain: &Chain,
     data: &KinematicsData,
     frame: FrameId,
@@ -339,6 +374,32 @@ pub fn point_jacobian_world(
         "Jacobian has the wrong number of columns"
     );
     let moved_by = chain.frames[frame.0].moved_by;
+    #[cfg(target_arch = "x86_64")]
+    {
+        if fixed_size(chain) {
+            // SAFETY: SSE2 is part of every x86_64 target.
+            unsafe {
+                jacobian_lanes::point_columns(
+                    &data.lanes,
+                    moved_by,
+                    &p_world.coords,
+                    out.as_mut_slice(),
+                );
+            }
+            return;
+        }
+    }
+    point_columns_any(chain, data, moved_by, p_world, out);
+}
+
+/// The point Jacobian's columns for any chain: the reference the lanes are tested against.
+fn point_columns_any(
+    chain: &Chain,
+    data: &KinematicsData,
+    moved_by: usize,
+    p_world: &Point3<f64>,
+    out: &mut Matrix3xX<f64>,
+) {
     let (moving, still) = out.as_mut_slice().split_at_mut(3 * moved_by);
     let joints = joints_world(chain, data);
     for (column, ((motion, axis), origin)) in moving.chunks_exact_mut(3).zip(joints) {
@@ -480,27 +541,62 @@ pub fn link_axis_elevation(
     let norm = norm2.sqrt();
     // gradient of d_l with respect to p_l
     let grad = (Vector3::z() * norm2 - p * p.z) / (norm2 * norm);
-    let moved_from = chain.frames[from.0].moved_by;
-    let moved_to = chain.frames[to.0].moved_by;
-    let joints = joints_world(chain, data);
-    let out = jac_cos_out.as_mut_slice();
-    for (j, (out_j, ((motion, axis), o))) in out.iter_mut().zip(joints).enumerate() {
-        let d_to = if j < moved_to {
-            linear_column(motion, axis, o, &p_to)
-        } else {
-            Vector3::zeros()
-        };
-        let d_from = if j < moved_from {
-            linear_column(motion, axis, o, &p_from)
-        } else {
-            Vector3::zeros()
-        };
-        *out_j = grad.dot(&(d_to - d_from));
-    }
+    let from = (chain.frames[from.0].moved_by, &p_from);
+    let to = (chain.frames[to.0].moved_by, &p_to);
+    elevation_row(chain, data, from, to, &grad, jac_cos_out.as_mut_slice());
     Elevation {
         phi: p.xy().norm().atan2(p.z),
         cos_phi: p.z / norm,
         axis_world: p,
+    }
+}
+
+/// One end of a link axis: the joints `0..moved_by` that move it, and its world position.
+type End<'a> = (usize, &'a Vector3<f64>);
+
+/// The row of [`link_axis_elevation`]: grad · (J_to - J_from) for the axis from `p_from`, moved
+/// by joints `0..moved_from`, to `p_to`, moved by `0..moved_to`.
+fn elevation_row(
+    chain: &Chain,
+    data: &KinematicsData,
+    from: End,
+    to: End,
+    grad: &Vector3<f64>,
+    out: &mut [f64],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if fixed_size(chain) {
+            // SAFETY: SSE2 is part of every x86_64 target.
+            unsafe { jacobian_lanes::elevation_row(&data.lanes, from, to, grad, out) };
+            return;
+        }
+    }
+    elevation_row_any(chain, data, from, to, grad, out);
+}
+
+/// [`elevation_row`] for any chain: the reference the lanes are tested against.
+fn elevation_row_any(
+    chain: &Chain,
+    data: &KinematicsData,
+    (moved_from, p_from): End,
+    (moved_to, p_to): End,
+    grad: &Vector3<f64>,
+    out: &mut [f64],
+) {
+    let joints = joints_world(chain, data);
+    for (j, (out_j, ((motion, axis), o))) in out.iter_mut().zip(joints).enumerate() {
+        let d_to = if j < moved_to {
+            linear_column(motion, axis, o, p_to)
+        } else {
+            Vector3::zeros()
+        };
+        let d_from = if j < moved_from {
+            linear_column(motion, axis, o, p_from)
+        } else {
+            Vector3::zeros()
+        };
+        *out_j = grad.dot(&(d_to - d_from));
     }
 }
 
@@ -564,8 +660,9 @@ mod tests {
         out
     }
 
-    #[test]
-    fn fixed_size_forward_kinematics_is_bit_for_bit_the_general_one() {
+    /// The chains of the fixed-size path: the LWR4 to its flange (a fixed frame after the
+    /// last joint) and to link_7, the Panda, and DH chains of 7 and 6 joints.
+    fn fixed_size_chains() -> [Chain; 5] {
         let mut dh6 = DhParam::lwr4()[..6].to_vec();
         dh6[2].theta_offset = 0.3;
         let chains = [
@@ -580,12 +677,52 @@ mod tests {
             Chain::from_dh(&dh6),
         ];
         for (c, chain) in chains.iter().enumerate() {
-            assert!(chain.all_revolute_z, "chain {c} takes the fixed-size path");
+            assert!(fixed_size(chain), "chain {c} takes the fixed-size path");
+        }
+        chains
+    }
+
+    /// The axes and origins in the lanes, which must be the ones of `axes_world` and
+    /// `origins_world`, and zero past the chain's joints.
+    fn lane_bits(data: &KinematicsData) -> Vec<u64> {
+        let mut out = Vec::new();
+        for c in 0..3 {
+            out.extend(data.lanes.axis[c].iter().map(bits_of));
+            out.extend(data.lanes.origin[c].iter().map(bits_of));
+        }
+        out
+    }
+
+    fn lane_bits_of_aos(data: &KinematicsData) -> Vec<u64> {
+        let n = data.axes_world.len();
+        let lane = |v: &[Vector3<f64>], c: usize| -> Vec<u64> {
+            let mut lane: Vec<u64> = v.iter().map(|v| bits_of(&v[c])).collect();
+            lane.resize(crate::data::JointLanes::JOINTS, 0);
+            lane
+        };
+        assert!(n <= crate::data::JointLanes::JOINTS);
+        let mut out = Vec::new();
+        for c in 0..3 {
+            out.extend(lane(&data.axes_world, c));
+            out.extend(lane(&data.origins_world, c));
+        }
+        out
+    }
+
+    #[test]
+    fn fixed_size_forward_kinematics_is_bit_for_bit_the_general_one() {
+        for (c, chain) in fixed_size_chains().iter().enumerate() {
             let (mut fast, mut general) = (KinematicsData::new(chain), KinematicsData::new(chain));
+            assert_eq!(lane_bits(&fast), lane_bits_of_aos(&fast), "chain {c}, new");
             for q in configurations(chain.dof(), 17 + c as u64) {
                 forward_kinematics(chain, &mut fast, &q);
                 any_chain(chain, &mut general, &q);
                 assert_eq!(bits(&fast), bits(&general), "chain {c} at q = {q:?}");
+                assert_eq!(
+                    lane_bits(&fast),
+                    lane_bits_of_aos(&fast),
+                    "chain {c} at {q:?}"
+                );
                 for f in 0..chain.frames.len() {
                     let pose = &general.frames_world[f];
                     let origin = pose * Point3::origin();
@@ -595,6 +732,127 @@ mod tests {
                         origin.coords.map(|v| bits_of(&v)),
                     );
                     assert_eq!(a, b, "origin of frame {f} of chain {c} at q = {q:?}");
+                }
+            }
+        }
+    }
+
+    /// Points where the signed zeros, NaN and infinities of a column's products show: the
+    /// frame's origin, zeros of either sign, a point on a joint's axis, random ones.
+    fn special_points(u: &mut impl FnMut() -> f64) -> Vec<Vector3<f64>> {
+        let mut points = vec![
+            Vector3::zeros(),
+            Vector3::repeat(-0.0),
+            Vector3::new(0.0, -0.0, 0.2),
+            Vector3::new(-0.0, 0.0, 0.0),
+            Vector3::new(f64::NAN, 0.0, 0.1),
+            Vector3::new(0.0, f64::INFINITY, 0.0),
+            Vector3::new(0.1, 0.0, f64::NEG_INFINITY),
+        ];
+        points.extend((0..4).map(|_| Vector3::new(u() - 0.5, u() - 0.5, u() - 0.5)));
+        points
+    }
+
+    fn matrix_bits(m: &Matrix3xX<f64>) -> Vec<u64> {
+        m.iter().map(bits_of).collect()
+    }
+
+    #[test]
+    fn fixed_size_point_jacobians_are_bit_for_bit_the_general_ones() {
+        for (c, chain) in fixed_size_chains().iter().enumerate() {
+            let n = chain.dof();
+            let mut data = KinematicsData::new(chain);
+            let (mut fast, mut general) = (Matrix3xX::repeat(n, 7.0), Matrix3xX::repeat(n, 7.0));
+            let mut u = fixtures::uniform(31 + c as u64);
+            let configurations = configurations(n, 23 + c as u64);
+            for q in configurations
+                .iter()
+                .step_by(5)
+                .chain(configurations.iter().rev().take(40))
+            {
+                forward_kinematics(chain, &mut data, q);
+                let points = special_points(&mut u);
+                for f in 0..chain.frames.len() {
+                    let frame = FrameId(f);
+                    let moved_by = chain.frames[f].moved_by;
+                    let mut check = |p_world: &Point3<f64>, what: &str| {
+                        point_jacobian_world(chain, &data, frame, p_world, &mut fast);
+                        point_columns_any(chain, &data, moved_by, p_world, &mut general);
+                        assert_eq!(
+                            matrix_bits(&fast),
+                            matrix_bits(&general),
+                            "chain {c} frame {f} {what} {p_world:?} at q = {q:?}"
+                        );
+                    };
+                    for p_local in &points {
+                        check(&point_world(chain, &data, frame, p_local), "local");
+                        check(&Point3::from(*p_local), "world");
+                    }
+                    // on a joint's axis, through its origin: d = p - o has exact zeros
+                    for j in 0..n {
+                        check(&Point3::from(data.origins_world[j]), "origin");
+                        let on_axis = data.origins_world[j] + data.axes_world[j] * 0.5;
+                        check(&Point3::from(on_axis), "axis");
+                    }
+                }
+            }
+        }
+    }
+
+    /// Gradients with signed zeros, NaN and infinities, and the ones of actual link axes.
+    fn special_gradients(u: &mut impl FnMut() -> f64) -> Vec<Vector3<f64>> {
+        vec![
+            Vector3::zeros(),
+            Vector3::repeat(-0.0),
+            Vector3::new(-0.0, 0.0, 1.0),
+            Vector3::new(0.3, -0.0, f64::NAN),
+            Vector3::new(f64::INFINITY, 0.5, -0.0),
+            Vector3::new(u() - 0.5, u() - 0.5, u() - 0.5),
+        ]
+    }
+
+    #[test]
+    fn fixed_size_elevation_rows_are_bit_for_bit_the_general_ones() {
+        for (c, chain) in fixed_size_chains().iter().enumerate() {
+            let n = chain.dof();
+            let mut data = KinematicsData::new(chain);
+            let mut u = fixtures::uniform(47 + c as u64);
+            let (mut fast, mut general) = (vec![7.0; n], vec![7.0; n]);
+            let mut jac = RowDVector::zeros(n);
+            let configurations = configurations(n, 29 + c as u64);
+            for q in configurations
+                .iter()
+                .step_by(5)
+                .chain(configurations.iter().rev().take(40))
+            {
+                forward_kinematics(chain, &mut data, q);
+                let gradients = special_gradients(&mut u);
+                let frames = chain.frames.len();
+                for (from, to) in (0..frames).flat_map(|a| (0..frames).map(move |b| (a, b))) {
+                    let position = |f: usize| data.frames_world[f].translation.vector;
+                    let (p_from, p_to) = (position(from), position(to));
+                    let from_end = (chain.frames[from].moved_by, &p_from);
+                    let to_end = (chain.frames[to].moved_by, &p_to);
+                    for grad in &gradients {
+                        elevation_row(chain, &data, from_end, to_end, grad, &mut fast);
+                        elevation_row_any(chain, &data, from_end, to_end, grad, &mut general);
+                        let (a, b): (Vec<u64>, Vec<u64>) = (
+                            fast.iter().map(bits_of).collect(),
+                            general.iter().map(bits_of).collect(),
+                        );
+                        assert_eq!(a, b, "chain {c} {from} -> {to} grad {grad:?} q = {q:?}");
+                    }
+                    // through the public function, with its own gradient
+                    let e = link_axis_elevation(chain, &data, FrameId(from), FrameId(to), &mut jac);
+                    let p = e.axis_world;
+                    let norm2 = p.norm_squared();
+                    if norm2 != 0.0 {
+                        let grad = (Vector3::z() * norm2 - p * p.z) / (norm2 * norm2.sqrt());
+                        elevation_row_any(chain, &data, from_end, to_end, &grad, &mut general);
+                        let a: Vec<u64> = jac.iter().map(bits_of).collect();
+                        let b: Vec<u64> = general.iter().map(bits_of).collect();
+                        assert_eq!(a, b, "chain {c} {from} -> {to} q = {q:?}");
+                    }
                 }
             }
         }

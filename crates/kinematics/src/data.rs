@@ -10,6 +10,44 @@ pub struct KinematicsData {
     pub(crate) frames_world: Vec<Isometry3<f64>>,
     pub(crate) axes_world: Vec<Vector3<f64>>,
     pub(crate) origins_world: Vec<Vector3<f64>>,
+    /// The same axes and origins one coordinate to an array, for the SSE2 Jacobians of the
+    /// fixed-size path (written by it only; see [`crate::algorithms`]).
+    pub(crate) lanes: JointLanes,
+}
+
+/// The joints of a chain of at most [`JointLanes::JOINTS`], one coordinate to an array:
+/// `axis[c][j]` is coordinate c of joint j's world axis, `origin[c][j]` of its origin (the SSE2
+/// Jacobians read joints 2k and 2k + 1 as one pair of lanes). Entries past the chain's joints
+/// are zero.
+#[derive(Clone, Debug)]
+#[repr(C, align(16))]
+pub(crate) struct JointLanes {
+    pub(crate) axis: [[f64; JointLanes::JOINTS]; 3],
+    pub(crate) origin: [[f64; JointLanes::JOINTS]; 3],
+}
+
+impl JointLanes {
+    pub(crate) const JOINTS: usize = 8;
+
+    /// The state before any forward kinematics, as `KinematicsData::new` leaves the axes
+    /// (z) and origins (zero) of the first `dof` joints.
+    fn new(dof: usize) -> Self {
+        let mut lanes = Self {
+            axis: [[0.0; Self::JOINTS]; 3],
+            origin: [[0.0; Self::JOINTS]; 3],
+        };
+        lanes.axis[2][..dof.min(Self::JOINTS)].fill(1.0);
+        lanes
+    }
+
+    /// Joint j's world axis and origin.
+    #[inline]
+    pub(crate) fn set(&mut self, j: usize, axis: &Vector3<f64>, origin: &Vector3<f64>) {
+        for c in 0..3 {
+            self.axis[c][j] = axis[c];
+            self.origin[c][j] = origin[c];
+        }
+    }
 }
 
 impl KinematicsData {
@@ -19,6 +57,7 @@ impl KinematicsData {
             frames_world: vec![Isometry3::identity(); chain.frames().len()],
             axes_world: vec![Vector3::z(); chain.dof()],
             origins_world: vec![Vector3::zeros(); chain.dof()],
+            lanes: JointLanes::new(chain.dof()),
         }
     }
 
