@@ -680,3 +680,31 @@ fn report_warns_of_a_tpm_font_it_cannot_read() {
     let warning = format!("warning: TPM_FONT={}: cannot read it", font.display());
     assert!(stderr.contains(&warning), "`{warning}` not in: {stderr}");
 }
+
+/// The same for a `TPM_FONT` that can be read but holds no font (here a text file): it is
+/// passed over with its reason, where plotters would have drawn with another font without a
+/// word.
+#[test]
+fn report_warns_of_a_tpm_font_that_is_not_a_font() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("report_cli_not_a_font");
+    let _ = std::fs::remove_dir_all(&out);
+    let font = Path::new(root).join("README.md");
+    let output = Command::new(env!("CARGO_BIN_EXE_tpm"))
+        .env("TPM_FONT", &font)
+        .args(["report", "--duration", "0.01", "--physics", "none"])
+        .arg("--scenes")
+        .arg(Path::new(root).join("scenes"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    let warning = format!(
+        "warning: TPM_FONT={}: not a TrueType or OpenType font",
+        font.display()
+    );
+    assert!(stderr.contains(&warning), "`{warning}` not in: {stderr}");
+    assert!(!stderr.contains("cannot read it"), "{stderr}");
+}

@@ -610,3 +610,18 @@ fn a_sweep_whose_every_run_fails_says_why_and_exits_1() {
     assert_eq!(rows.len(), 2);
     assert!(rows.iter().all(|r| r.status.contains("not on the chain")));
 }
+
+/// `tpm sweep` draws figures like `tpm report` and says the same of a `TPM_FONT` it passes
+/// over, once, before the runs.
+#[test]
+fn a_sweep_warns_of_a_tpm_font_it_cannot_use() {
+    let spec = write_spec("font.toml", &spec_text(1, 0.2, NEAR_PATH));
+    let out = tmp("font");
+    let font = tmp("no-such-font.ttf");
+    let font = font.to_str().unwrap();
+    let output = sweep(&spec, &out, &["--logs", "none"], &[("TPM_FONT", font)]);
+    ok(&output);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let warning = format!("warning: TPM_FONT={font}: cannot read it");
+    assert_eq!(stderr.matches(&warning).count(), 1, "{stderr}");
+}

@@ -78,24 +78,29 @@ fn check(args: &Args) -> Result<(), CliError> {
 /// Simulated time of one report run: its figures keep every tick in memory.
 pub const MAX_REPORT_DURATION: f64 = 600.0;
 
-/// A `TPM_FONT` that cannot be read is passed over for the default fonts: say so, once,
-/// before anything runs, so that a misspelt path does not go unnoticed.
-fn warn_of_an_unreadable_tpm_font() {
-    let Some(font) = std::env::var_os("TPM_FONT") else {
-        return;
-    };
-    if let Err(e) = std::fs::File::open(&font) {
+/// The figures' font, said once before anything runs (`tpm report` and `tpm sweep`): a
+/// `TPM_FONT` that cannot be read or is not a font is passed over for the default fonts, so
+/// that a misspelt path does not go unnoticed; without any font the figures have no text.
+pub(crate) fn warn_of_the_figures_font() {
+    let choice = ::report::font_choice();
+    if let Some((font, why)) = &choice.tpm_font_passed_over {
         note(&format!(
-            "warning: TPM_FONT={}: cannot read it ({e}); the figures use the first default font \
-             found (DejaVu Sans, Liberation Sans) instead\n",
-            PathBuf::from(font).display()
+            "warning: TPM_FONT={}: {why}; the figures use the first default font found \
+             (DejaVu Sans, Liberation Sans) instead\n",
+            font.display()
         ));
+    }
+    if choice.loaded.is_none() {
+        note(
+            "warning: no TrueType font found (set TPM_FONT, or install fonts-dejavu-core): \
+             figures have no text\n",
+        );
     }
 }
 
 pub fn main(args: Args) -> Result<(), CliError> {
     check(&args)?;
-    warn_of_an_unreadable_tpm_font();
+    warn_of_the_figures_font();
     let options = ReportOptions {
         out: args.out.clone(),
         scenes: args.scenes.clone(),
@@ -169,12 +174,6 @@ pub fn main(args: Args) -> Result<(), CliError> {
             CliError::runtime(e.to_string())
         }
     })?;
-    if !::report::font_loaded() {
-        note(
-            "warning: no TrueType font found (set TPM_FONT, or install fonts-dejavu-core): \
-             figures have no text\n",
-        );
-    }
     let files =
         ::report::write(&options.out, &runs).map_err(|e| CliError::runtime(e.to_string()))?;
     let mut text = String::new();

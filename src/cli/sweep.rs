@@ -105,6 +105,7 @@ fn failed_runs(outcome: &sweep::Outcome) -> usize {
 
 pub fn main(args: Args) -> Result<(), CliError> {
     if let Some(Command::Merge(m)) = args.command {
+        super::report::warn_of_the_figures_font();
         let outcome = sweep::merge(&m.dirs, &m.out).map_err(cli_error)?;
         report(&outcome, None);
         return Ok(());
@@ -139,6 +140,7 @@ pub fn main(args: Args) -> Result<(), CliError> {
         },
     };
 
+    super::report::warn_of_the_figures_font();
     // SIGINT, SIGTERM and SIGHUP stop the sweep like a run: finished runs are written.
     let stop = Stop::install();
     let bar = if std::io::stderr().is_terminal() {

@@ -35,24 +35,57 @@ const FONT_PATHS: [&str; 4] = [
     "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
 ];
 
-/// Registers the font for plotters once per process; whether text can be drawn.
-pub fn font_loaded() -> bool {
-    static LOADED: OnceLock<bool> = OnceLock::new();
-    *LOADED.get_or_init(|| {
-        let candidates = std::env::var_os("TPM_FONT")
-            .map(PathBuf::from)
-            .into_iter()
-            .chain(FONT_PATHS.iter().map(PathBuf::from));
-        for path in candidates {
-            if let Ok(bytes) = std::fs::read(&path) {
-                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                    return true;
+/// The figures' font, chosen once per process ([`font_choice`]).
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct FontChoice {
+    /// The TrueType or OpenType file the figures' text uses; `None`: no font was found and the
+    /// figures are drawn without text.
+    pub loaded: Option<PathBuf>,
+    /// `TPM_FONT` when it is set but not used, and why: it cannot be read, or it is not a font.
+    pub tpm_font_passed_over: Option<(PathBuf, String)>,
+}
+
+/// Registers the font for plotters once per process: `TPM_FONT` if it is set and holds a font,
+/// else the first of the default paths that does.
+pub fn font_choice() -> &'static FontChoice {
+    static CHOICE: OnceLock<FontChoice> = OnceLock::new();
+    CHOICE.get_or_init(|| {
+        let tpm_font = std::env::var_os("TPM_FONT").map(PathBuf::from);
+        let mut choice = FontChoice {
+            loaded: None,
+            tpm_font_passed_over: None,
+        };
+        for (k, path) in tpm_font
+            .iter()
+            .cloned()
+            .chain(FONT_PATHS.iter().map(PathBuf::from))
+            .enumerate()
+        {
+            let why = match std::fs::read(&path) {
+                Ok(bytes) => {
+                    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                    match plotters::style::register_font("sans-serif", FontStyle::Normal, bytes) {
+                        Ok(()) => {
+                            choice.loaded = Some(path);
+                            break;
+                        }
+                        Err(_) => "not a TrueType or OpenType font".to_string(),
+                    }
                 }
+                Err(e) => format!("cannot read it ({e})"),
+            };
+            if k == 0 && tpm_font.is_some() {
+                choice.tpm_font_passed_over = Some((path, why));
             }
         }
-        false
+        choice
     })
+}
+
+/// Whether the figures can draw text ([`font_choice`] found a font).
+pub fn font_loaded() -> bool {
+    font_choice().loaded.is_some()
 }
 
 /// The figure files of one scene, without the folder.

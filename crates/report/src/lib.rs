@@ -7,7 +7,8 @@ mod results;
 mod trace;
 
 pub use figures::{
-    FIGURE_HEIGHT, FIGURE_WIDTH, FigureError, PALETTE, figure_files, font_loaded, write_png,
+    FIGURE_HEIGHT, FIGURE_WIDTH, FigureError, FontChoice, PALETTE, figure_files, font_choice,
+    font_loaded, write_png,
 };
 pub use log::{open_log, run_logged};
 pub use results::{
