@@ -3,7 +3,7 @@
 //! gives a zero column.
 
 use crate::chain::{Chain, FrameId, Motion};
-use crate::data::KinematicsData;
+use crate::data::{JointLanes, KinematicsData};
 use nalgebra::{
     Isometry3, Matrix3xX, Matrix6xX, Point3, Quaternion, RowDVector, Translation3, UnitQuaternion,
     Vector3,
@@ -13,7 +13,8 @@ use nalgebra::{
 mod jacobian_lanes;
 
 /// Whether [`forward_kinematics`] takes the fixed-size path for `chain` (and so fills
-/// `KinematicsData::lanes`, which the position Jacobians then read on SSE2).
+/// `KinematicsData::lanes`, which the Jacobians then read on SSE2).
+#[cfg(test)]
 fn fixed_size(chain: &Chain) -> bool {
     chain.all_revolute_z && matches!(chain.dof(), 6 | 7)
 }
@@ -44,6 +45,7 @@ pub fn forward_kinematics(chain: &Chain, data: &mut KinematicsData, q: &[f64]) {
 
 /// [`forward_kinematics`] for any chain: the reference the fixed-size path is tested against.
 fn any_chain(chain: &Chain, data: &mut KinematicsData, q: &[f64]) {
+    data.lanes_live = false;
     let frames = &chain.frames;
     let mut rot = UnitQuaternion::identity();
     let mut pos = Vector3::zeros();
@@ -95,8 +97,9 @@ fn any_chain(chain: &Chain, data: &mut KinematicsData, q: &[f64]) {
 /// (+0, +0, +0) for a finite `rot` (every product in it is a signed zero and the last term
 /// adds +0) and NaN for a NaN one, which is what `rot.w - rot.w` gives (`rot`'s components are
 /// all finite or all NaN: a NaN half angle makes all four of `m` NaN), so
-/// `pos + rot * 0 == pos + (rot.w - rot.w)` bit for bit, -0 + +0 = +0 included. Each axis and
-/// origin is also stored into `data.lanes`, for the position Jacobians.
+/// `pos + rot * 0 == pos + (rot.w - rot.w)` bit for bit, -0 + +0 = +0 included. The axes and
+/// origins go to `data.lanes` (one coordinate to an array, for the Jacobians on SSE2) instead
+/// of `axes_world` and `origins_world`.
 fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q: &[f64; N]) {
     let half: [(f64, f64); N] = std::array::from_fn(|j| (0.5 * q[j]).sin_cos());
     let joints: &[_; N] = chain.joints.as_slice().try_into().expect("N joints");
@@ -105,12 +108,9 @@ fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q:
         .as_slice()
         .try_into()
         .expect("N joints");
-    let axes: &mut [Vector3<f64>; N] = data.axes_world.as_mut_slice().try_into().expect("N axes");
-    let origins: &mut [Vector3<f64>; N] = data
-        .origins_world
-        .as_mut_slice()
-        .try_into()
-        .expect("N origins");
+    assert!(N <= JointLanes::JOINTS);
+    // without SSE2 the Jacobians take the general path, which reads `axes_world`
+    data.lanes_live = cfg!(target_arch = "x86_64");
     let lanes = &mut data.lanes;
     let frames = chain.frames.as_slice();
     let world = &mut data.frames_world[..frames.len()];
@@ -130,7 +130,6 @@ fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q:
         } else {
             pos + rot * origin.translation.vector
         };
-        origins[j] = joint_pos;
         let (s, c) = half[j];
         #[cfg(target_arch = "x86_64")]
         // SAFETY: SSE2 is part of every x86_64 target.
@@ -139,8 +138,12 @@ fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q:
         let (turned, axis) = lanes::turn_z(rot.quaternion(), origin_rot, s, c);
         rot = UnitQuaternion::new_unchecked(turned);
         pos = joint_pos;
-        axes[j] = axis;
         lanes.set(j, &axis, &joint_pos);
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            data.axes_world[j] = axis;
+            data.origins_world[j] = joint_pos;
+        }
         while f < frames.len() && frames[f].moved_by == j + 1 {
             world[f] = place_frame(is_body[f], &frames[f].offset_local, &rot, &pos);
             f += 1;
@@ -376,7 +379,7 @@ fn point_jacobian_at(
     let moved_by = chain.frames[frame.0].moved_by;
     #[cfg(target_arch = "x86_64")]
     {
-        if fixed_size(chain) {
+        if data.lanes_live {
             // SAFETY: SSE2 is part of every x86_64 target.
             unsafe {
                 jacobian_lanes::point_columns(
@@ -455,6 +458,25 @@ pub fn frame_jacobian(
     );
     let p = data.frames_world[frame.0].translation.vector;
     let moved_by = chain.frames[frame.0].moved_by;
+    #[cfg(target_arch = "x86_64")]
+    {
+        if data.lanes_live {
+            // SAFETY: SSE2 is part of every x86_64 target.
+            unsafe { jacobian_lanes::frame_columns(&data.lanes, moved_by, &p, out.as_mut_slice()) };
+            return;
+        }
+    }
+    frame_columns_any(chain, data, moved_by, &p, out);
+}
+
+/// The frame Jacobian's columns for any chain: the reference the lanes are tested against.
+fn frame_columns_any(
+    chain: &Chain,
+    data: &KinematicsData,
+    moved_by: usize,
+    p: &Vector3<f64>,
+    out: &mut Matrix6xX<f64>,
+) {
     let (moving, still) = out.as_mut_slice().split_at_mut(6 * moved_by);
     let joints = joints_world(chain, data);
     for (column, ((motion, axis), origin)) in moving.chunks_exact_mut(6).zip(joints) {
@@ -462,7 +484,7 @@ pub fn frame_jacobian(
             Motion::Prismatic(_) => Vector3::zeros(),
             _ => *axis,
         };
-        let linear = linear_column(motion, axis, origin, &p);
+        let linear = linear_column(motion, axis, origin, p);
         column[..3].copy_from_slice(linear.as_slice());
         column[3..].copy_from_slice(angular.as_slice());
     }
@@ -566,7 +588,7 @@ fn elevation_row(
 ) {
     #[cfg(target_arch = "x86_64")]
     {
-        if fixed_size(chain) {
+        if data.lanes_live {
             // SAFETY: SSE2 is part of every x86_64 target.
             unsafe { jacobian_lanes::elevation_row(&data.lanes, from, to, grad, out) };
             return;
@@ -648,14 +670,17 @@ mod tests {
         if v.is_nan() { u64::MAX } else { v.to_bits() }
     }
 
+    /// Every pose, and every axis and origin through the accessors (from the lanes or the
+    /// general path's arrays).
     fn bits(data: &KinematicsData) -> Vec<u64> {
         let mut out = Vec::new();
         for pose in &data.frames_world {
             out.extend(pose.translation.vector.iter().map(bits_of));
             out.extend(pose.rotation.coords.iter().map(bits_of));
         }
-        for v in data.axes_world.iter().chain(&data.origins_world) {
-            out.extend(v.iter().map(bits_of));
+        for j in 0..data.axes_world.len() {
+            out.extend(data.joint_axis_world(j).iter().map(bits_of));
+            out.extend(data.joint_origin_world(j).iter().map(bits_of));
         }
         out
     }
@@ -682,47 +707,37 @@ mod tests {
         chains
     }
 
-    /// The axes and origins in the lanes, which must be the ones of `axes_world` and
-    /// `origins_world`, and zero past the chain's joints.
-    fn lane_bits(data: &KinematicsData) -> Vec<u64> {
-        let mut out = Vec::new();
-        for c in 0..3 {
-            out.extend(data.lanes.axis[c].iter().map(bits_of));
-            out.extend(data.lanes.origin[c].iter().map(bits_of));
-        }
-        out
+    /// Lanes past the chain's joints, which the pairs of lanes read: they must stay zero.
+    fn padding_bits(data: &KinematicsData) -> Vec<u64> {
+        let n = data.axes_world.len();
+        let lanes = &data.lanes;
+        let rows = lanes.axis.iter().chain(&lanes.origin);
+        rows.flat_map(|row| row[n..].iter().map(bits_of)).collect()
     }
 
-    fn lane_bits_of_aos(data: &KinematicsData) -> Vec<u64> {
-        let n = data.axes_world.len();
-        let lane = |v: &[Vector3<f64>], c: usize| -> Vec<u64> {
-            let mut lane: Vec<u64> = v.iter().map(|v| bits_of(&v[c])).collect();
-            lane.resize(crate::data::JointLanes::JOINTS, 0);
-            lane
-        };
-        assert!(n <= crate::data::JointLanes::JOINTS);
-        let mut out = Vec::new();
-        for c in 0..3 {
-            out.extend(lane(&data.axes_world, c));
-            out.extend(lane(&data.origins_world, c));
-        }
-        out
+    /// The fixed-size path's data (`fast`, with its axes and origins in the lanes) and the
+    /// general path's (`general`, in `axes_world` and `origins_world`) at `q`.
+    fn both_paths(
+        chain: &Chain,
+        fast: &mut KinematicsData,
+        general: &mut KinematicsData,
+        q: &[f64],
+    ) {
+        forward_kinematics(chain, fast, q);
+        any_chain(chain, general, q);
+        assert!(fast.lanes_live && !general.lanes_live);
     }
 
     #[test]
     fn fixed_size_forward_kinematics_is_bit_for_bit_the_general_one() {
         for (c, chain) in fixed_size_chains().iter().enumerate() {
             let (mut fast, mut general) = (KinematicsData::new(chain), KinematicsData::new(chain));
-            assert_eq!(lane_bits(&fast), lane_bits_of_aos(&fast), "chain {c}, new");
+            let zeros = vec![0; 6 * (JointLanes::JOINTS - chain.dof())];
+            assert_eq!(padding_bits(&fast), zeros, "chain {c}, new");
             for q in configurations(chain.dof(), 17 + c as u64) {
-                forward_kinematics(chain, &mut fast, &q);
-                any_chain(chain, &mut general, &q);
+                both_paths(chain, &mut fast, &mut general, &q);
                 assert_eq!(bits(&fast), bits(&general), "chain {c} at q = {q:?}");
-                assert_eq!(
-                    lane_bits(&fast),
-                    lane_bits_of_aos(&fast),
-                    "chain {c} at {q:?}"
-                );
+                assert_eq!(padding_bits(&fast), zeros, "chain {c} at q = {q:?}");
                 for f in 0..chain.frames.len() {
                     let pose = &general.frames_world[f];
                     let origin = pose * Point3::origin();
@@ -753,47 +768,58 @@ mod tests {
         points
     }
 
-    fn matrix_bits(m: &Matrix3xX<f64>) -> Vec<u64> {
+    fn matrix_bits<const R: usize>(
+        m: &nalgebra::OMatrix<f64, nalgebra::Const<R>, nalgebra::Dyn>,
+    ) -> Vec<u64> {
         m.iter().map(bits_of).collect()
     }
 
+    /// A sample of [`configurations`]: every fifth, and all the special ones at its end.
+    fn some_configurations(n: usize, seed: u64) -> Vec<Vec<f64>> {
+        let all = configurations(n, seed);
+        let special = all.iter().rev().take(40).cloned();
+        all.iter().step_by(5).cloned().chain(special).collect()
+    }
+
     #[test]
-    fn fixed_size_point_jacobians_are_bit_for_bit_the_general_ones() {
+    fn fixed_size_point_and_frame_jacobians_are_bit_for_bit_the_general_ones() {
         for (c, chain) in fixed_size_chains().iter().enumerate() {
             let n = chain.dof();
-            let mut data = KinematicsData::new(chain);
-            let (mut fast, mut general) = (Matrix3xX::repeat(n, 7.0), Matrix3xX::repeat(n, 7.0));
+            let (mut fast, mut general) = (KinematicsData::new(chain), KinematicsData::new(chain));
+            let mut jac = [Matrix3xX::repeat(n, 7.0), Matrix3xX::repeat(n, 7.0)];
+            let mut jac6 = [Matrix6xX::repeat(n, 7.0), Matrix6xX::repeat(n, 7.0)];
             let mut u = fixtures::uniform(31 + c as u64);
-            let configurations = configurations(n, 23 + c as u64);
-            for q in configurations
-                .iter()
-                .step_by(5)
-                .chain(configurations.iter().rev().take(40))
-            {
-                forward_kinematics(chain, &mut data, q);
+            for q in some_configurations(n, 23 + c as u64) {
+                both_paths(chain, &mut fast, &mut general, &q);
                 let points = special_points(&mut u);
                 for f in 0..chain.frames.len() {
                     let frame = FrameId(f);
-                    let moved_by = chain.frames[f].moved_by;
                     let mut check = |p_world: &Point3<f64>, what: &str| {
-                        point_jacobian_world(chain, &data, frame, p_world, &mut fast);
-                        point_columns_any(chain, &data, moved_by, p_world, &mut general);
-                        assert_eq!(
-                            matrix_bits(&fast),
-                            matrix_bits(&general),
-                            "chain {c} frame {f} {what} {p_world:?} at q = {q:?}"
-                        );
+                        point_jacobian_world(chain, &fast, frame, p_world, &mut jac[0]);
+                        point_jacobian_world(chain, &general, frame, p_world, &mut jac[1]);
+                        let (a, b) = (matrix_bits(&jac[0]), matrix_bits(&jac[1]));
+                        assert_eq!(a, b, "chain {c} frame {f} {what} {p_world:?} at q = {q:?}");
                     };
                     for p_local in &points {
-                        check(&point_world(chain, &data, frame, p_local), "local");
+                        check(&point_world(chain, &general, frame, p_local), "local");
                         check(&Point3::from(*p_local), "world");
                     }
                     // on a joint's axis, through its origin: d = p - o has exact zeros
                     for j in 0..n {
-                        check(&Point3::from(data.origins_world[j]), "origin");
-                        let on_axis = data.origins_world[j] + data.axes_world[j] * 0.5;
-                        check(&Point3::from(on_axis), "axis");
+                        let (o, a) = (general.origins_world[j], general.axes_world[j]);
+                        check(&Point3::from(o), "origin");
+                        check(&Point3::from(o + a * 0.5), "axis");
                     }
+                    for p_local in &points {
+                        point_jacobian(chain, &fast, frame, p_local, &mut jac[0]);
+                        point_jacobian(chain, &general, frame, p_local, &mut jac[1]);
+                        let (a, b) = (matrix_bits(&jac[0]), matrix_bits(&jac[1]));
+                        assert_eq!(a, b, "chain {c} frame {f} local {p_local:?} at q = {q:?}");
+                    }
+                    frame_jacobian(chain, &fast, frame, &mut jac6[0]);
+                    frame_jacobian(chain, &general, frame, &mut jac6[1]);
+                    let (a, b) = (matrix_bits(&jac6[0]), matrix_bits(&jac6[1]));
+                    assert_eq!(a, b, "chain {c} frame {f} at q = {q:?}");
                 }
             }
         }
@@ -815,44 +841,36 @@ mod tests {
     fn fixed_size_elevation_rows_are_bit_for_bit_the_general_ones() {
         for (c, chain) in fixed_size_chains().iter().enumerate() {
             let n = chain.dof();
-            let mut data = KinematicsData::new(chain);
+            let (mut fast, mut general) = (KinematicsData::new(chain), KinematicsData::new(chain));
             let mut u = fixtures::uniform(47 + c as u64);
-            let (mut fast, mut general) = (vec![7.0; n], vec![7.0; n]);
-            let mut jac = RowDVector::zeros(n);
-            let configurations = configurations(n, 29 + c as u64);
-            for q in configurations
-                .iter()
-                .step_by(5)
-                .chain(configurations.iter().rev().take(40))
-            {
-                forward_kinematics(chain, &mut data, q);
+            let mut rows = [vec![7.0; n], vec![7.0; n]];
+            let mut jac = [RowDVector::repeat(n, 7.0), RowDVector::repeat(n, 7.0)];
+            for q in some_configurations(n, 29 + c as u64) {
+                both_paths(chain, &mut fast, &mut general, &q);
                 let gradients = special_gradients(&mut u);
                 let frames = chain.frames.len();
                 for (from, to) in (0..frames).flat_map(|a| (0..frames).map(move |b| (a, b))) {
-                    let position = |f: usize| data.frames_world[f].translation.vector;
+                    let position = |f: usize| general.frames_world[f].translation.vector;
                     let (p_from, p_to) = (position(from), position(to));
                     let from_end = (chain.frames[from].moved_by, &p_from);
                     let to_end = (chain.frames[to].moved_by, &p_to);
                     for grad in &gradients {
-                        elevation_row(chain, &data, from_end, to_end, grad, &mut fast);
-                        elevation_row_any(chain, &data, from_end, to_end, grad, &mut general);
-                        let (a, b): (Vec<u64>, Vec<u64>) = (
-                            fast.iter().map(bits_of).collect(),
-                            general.iter().map(bits_of).collect(),
-                        );
+                        elevation_row(chain, &fast, from_end, to_end, grad, &mut rows[0]);
+                        elevation_row(chain, &general, from_end, to_end, grad, &mut rows[1]);
+                        let [a, b] = rows
+                            .each_ref()
+                            .map(|r| r.iter().map(bits_of).collect::<Vec<_>>());
                         assert_eq!(a, b, "chain {c} {from} -> {to} grad {grad:?} q = {q:?}");
                     }
-                    // through the public function, with its own gradient
-                    let e = link_axis_elevation(chain, &data, FrameId(from), FrameId(to), &mut jac);
-                    let p = e.axis_world;
-                    let norm2 = p.norm_squared();
-                    if norm2 != 0.0 {
-                        let grad = (Vector3::z() * norm2 - p * p.z) / (norm2 * norm2.sqrt());
-                        elevation_row_any(chain, &data, from_end, to_end, &grad, &mut general);
-                        let a: Vec<u64> = jac.iter().map(bits_of).collect();
-                        let b: Vec<u64> = general.iter().map(bits_of).collect();
-                        assert_eq!(a, b, "chain {c} {from} -> {to} q = {q:?}");
-                    }
+                    let (from, to) = (FrameId(from), FrameId(to));
+                    let e_fast = link_axis_elevation(chain, &fast, from, to, &mut jac[0]);
+                    let e_general = link_axis_elevation(chain, &general, from, to, &mut jac[1]);
+                    let [a, b] = jac
+                        .each_ref()
+                        .map(|r| r.iter().map(bits_of).collect::<Vec<_>>());
+                    assert_eq!(a, b, "chain {c} {from:?} -> {to:?} q = {q:?}");
+                    let e_bits = |e: &Elevation| [e.phi, e.cos_phi].map(|v| bits_of(&v));
+                    assert_eq!(e_bits(&e_fast), e_bits(&e_general));
                 }
             }
         }

@@ -4,15 +4,19 @@ use crate::chain::{Chain, FrameId};
 use nalgebra::{Isometry3, Vector3};
 
 /// World poses of every frame, and world axes and origins of every moving joint, as left by
-/// the last [`crate::forward_kinematics`] (identity / zero before the first).
+/// the last [`crate::forward_kinematics`] (identity / z / zero before the first).
 #[derive(Clone, Debug)]
 pub struct KinematicsData {
     pub(crate) frames_world: Vec<Isometry3<f64>>,
+    /// The joints' axes and origins as the general path of forward kinematics leaves them.
     pub(crate) axes_world: Vec<Vector3<f64>>,
     pub(crate) origins_world: Vec<Vector3<f64>>,
-    /// The same axes and origins one coordinate to an array, for the SSE2 Jacobians of the
-    /// fixed-size path (written by it only; see [`crate::algorithms`]).
+    /// The same one coordinate to an array, as the fixed-size path leaves them (it writes
+    /// these only; see [`crate::algorithms`]).
     pub(crate) lanes: JointLanes,
+    /// Whether the last forward kinematics took the fixed-size path: the axes and origins are
+    /// in `lanes`, not in `axes_world` and `origins_world`.
+    pub(crate) lanes_live: bool,
 }
 
 /// The joints of a chain of at most [`JointLanes::JOINTS`], one coordinate to an array:
@@ -40,6 +44,16 @@ impl JointLanes {
         lanes
     }
 
+    /// Joint j's world axis.
+    pub(crate) fn axis(&self, j: usize) -> Vector3<f64> {
+        Vector3::new(self.axis[0][j], self.axis[1][j], self.axis[2][j])
+    }
+
+    /// Joint j's world origin.
+    pub(crate) fn origin(&self, j: usize) -> Vector3<f64> {
+        Vector3::new(self.origin[0][j], self.origin[1][j], self.origin[2][j])
+    }
+
     /// Joint j's world axis and origin.
     #[inline]
     pub(crate) fn set(&mut self, j: usize, axis: &Vector3<f64>, origin: &Vector3<f64>) {
@@ -58,6 +72,7 @@ impl KinematicsData {
             axes_world: vec![Vector3::z(); chain.dof()],
             origins_world: vec![Vector3::zeros(); chain.dof()],
             lanes: JointLanes::new(chain.dof()),
+            lanes_live: false,
         }
     }
 
@@ -67,12 +82,26 @@ impl KinematicsData {
     }
 
     /// Unit axis of moving joint `j` in world coordinates.
-    pub fn joint_axis_world(&self, j: usize) -> &Vector3<f64> {
-        &self.axes_world[j]
+    ///
+    /// Panics if `j` is not a joint of the chain.
+    pub fn joint_axis_world(&self, j: usize) -> Vector3<f64> {
+        let axis = self.axes_world[j];
+        if self.lanes_live {
+            self.lanes.axis(j)
+        } else {
+            axis
+        }
     }
 
     /// Origin of the frame of moving joint `j` in world coordinates (a point on its axis).
-    pub fn joint_origin_world(&self, j: usize) -> &Vector3<f64> {
-        &self.origins_world[j]
+    ///
+    /// Panics if `j` is not a joint of the chain.
+    pub fn joint_origin_world(&self, j: usize) -> Vector3<f64> {
+        let origin = self.origins_world[j];
+        if self.lanes_live {
+            self.lanes.origin(j)
+        } else {
+            origin
+        }
     }
 }

@@ -1,4 +1,4 @@
-//! The position Jacobians of the fixed-size path on SSE2 lanes, two joints at a time: pair k
+//! The Jacobians of the fixed-size path on SSE2 lanes, two joints at a time: pair k
 //! of [`JointLanes`] is joints 2k and 2k + 1. A column is nalgebra's
 //! `axis.cross(&(p - origin))`, (ay dz - az dy, az dx - ax dz, ax dy - ay dx) with
 //! d = p - origin: the same products and differences in the same order as the general path's
@@ -113,6 +113,46 @@ pub(super) fn point_columns(
         *column = [lo(c.x), lo(c.y), lo(c.z)];
     }
     still.fill([0.0; 3]);
+}
+
+/// [`crate::frame_jacobian`] on the lanes: columns [a_j × (p - o_j); a_j] for joints
+/// 0..`moved_by`, zero columns after them, into `out`, the 6 x n Jacobian's column-major slice.
+///
+/// Panics if `moved_by` is more than the lanes' joints or `out`'s columns.
+#[inline]
+#[target_feature(enable = "sse2")]
+pub(super) fn frame_columns(
+    lanes: &JointLanes,
+    moved_by: usize,
+    p: &Vector3<f64>,
+    out: &mut [f64],
+) {
+    let (columns_out, _) = out.as_chunks_mut::<6>();
+    assert!(moved_by <= JointLanes::JOINTS && moved_by <= columns_out.len());
+    let (moving, still) = columns_out.split_at_mut(moved_by);
+    let p = broadcast(p);
+    let (pairs, tail) = moving.as_chunks_mut::<2>();
+    for (k, pair) in pairs.iter_mut().enumerate() {
+        let c = columns(lanes, k, &p);
+        let a = load3(&lanes.axis, k);
+        let [x0y0, z0ax0, ay0az0, x1y1, z1ax1, ay1az1] =
+            pair.as_flattened_mut().as_chunks_mut::<2>().0
+        else {
+            unreachable!("two columns are six pairs of entries")
+        };
+        store(x0y0, _mm_unpacklo_pd(c.x, c.y));
+        store(z0ax0, _mm_unpacklo_pd(c.z, a.x));
+        store(ay0az0, _mm_unpacklo_pd(a.y, a.z));
+        store(x1y1, _mm_unpackhi_pd(c.x, c.y));
+        store(z1ax1, _mm_unpackhi_pd(c.z, a.x));
+        store(ay1az1, _mm_unpackhi_pd(a.y, a.z));
+    }
+    if let [column] = tail {
+        let k = pairs.len();
+        let (c, a) = (columns(lanes, k, &p), load3(&lanes.axis, k));
+        *column = [lo(c.x), lo(c.y), lo(c.z), lo(a.x), lo(a.y), lo(a.z)];
+    }
+    still.fill([0.0; 6]);
 }
 
 /// All ones in the first [`JointLanes::JOINTS`] entries, zero in the others: lanes (2k, 2k + 1)
