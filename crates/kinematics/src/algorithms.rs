@@ -187,8 +187,8 @@ mod lanes {
 mod lanes {
     use nalgebra::{Quaternion, Vector3};
     use std::arch::x86_64::{
-        __m128d, _mm_add_pd, _mm_cvtsd_f64, _mm_mul_pd, _mm_set_pd, _mm_set1_pd, _mm_shuffle_pd,
-        _mm_unpackhi_pd, _mm_unpacklo_pd, _mm_xor_pd,
+        __m128d, _mm_add_pd, _mm_cvtsd_f64, _mm_loadu_pd, _mm_mul_pd, _mm_set_pd, _mm_set1_pd,
+        _mm_shuffle_pd, _mm_unpackhi_pd, _mm_unpacklo_pd, _mm_xor_pd,
     };
 
     #[inline]
@@ -239,10 +239,10 @@ mod lanes {
         c: f64,
     ) -> (Quaternion<f64>, Vector3<f64>) {
         let (cc, ss) = (_mm_set1_pd(c), _mm_set1_pd(s));
-        let (o_xy, o_zw) = (
-            _mm_set_pd(origin.j, origin.i),
-            _mm_set_pd(origin.w, origin.k),
-        );
+        // (x, y) and (z, w) straight from the coordinates' storage, (i, j, k, w)
+        let o: &[f64; 4] = origin.coords.as_slice().try_into().expect("4 coordinates");
+        // SAFETY: two f64 from o[0..2] and o[2..4].
+        let (o_xy, o_zw) = unsafe { (_mm_loadu_pd(&o[0]), _mm_loadu_pd(&o[2])) };
         // m = origin · (c, 0, 0, s): (x c + y s, y c - x s), (z c + w s, w c - z s)
         let m_xy = _mm_add_pd(_mm_mul_pd(o_xy, cc), _mm_mul_pd(neg_hi(swap(o_xy)), ss));
         let m_zw = _mm_add_pd(_mm_mul_pd(o_zw, cc), _mm_mul_pd(neg_hi(swap(o_zw)), ss));
