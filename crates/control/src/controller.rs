@@ -577,6 +577,12 @@ impl Controller {
         &self.data
     }
 
+    /// The stack the last tick solved, in its priority order ([`TickRecord::order`]), without
+    /// the joint-centring rest the bounded solve appends below it.
+    pub fn stack(&self) -> &Stack {
+        &self.stack
+    }
+
     /// The record of the last tick.
     pub fn record(&self) -> &TickRecord {
         &self.record

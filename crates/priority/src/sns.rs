@@ -861,17 +861,7 @@ impl SnsSolver {
 
     /// `||A_i x - s b_i||` on the unmodified stack.
     fn residual(&self, stack: &Stack, i: usize, x: &[f64], s: f64) -> f64 {
-        let a = stack.task_a(i);
-        let b = stack.task_b(i);
-        let mut sum = 0.0;
-        for r in 0..a.nrows() {
-            let mut e = -s * b[r];
-            for (c, xc) in x.iter().enumerate() {
-                e += a[(r, c)] * xc;
-            }
-            sum += e * e;
-        }
-        sum.sqrt()
+        stack.scaled_residual(i, x, s)
     }
 }
 

@@ -82,6 +82,24 @@ impl Stack {
         let r = self.task_rows(k);
         self.b.rows(r.start, r.len())
     }
+    /// `||A_k x - b_k||`, the residual of task `k` at `x` (of length n).
+    pub fn task_residual(&self, k: usize, x: &[f64]) -> f64 {
+        self.scaled_residual(k, x, 1.0)
+    }
+    /// `||A_k x - s b_k||`.
+    #[inline]
+    pub(crate) fn scaled_residual(&self, k: usize, x: &[f64], s: f64) -> f64 {
+        let (a, b) = (self.task_a(k), self.task_b(k));
+        let mut sum = 0.0;
+        for r in 0..a.nrows() {
+            let mut e = -s * b[r];
+            for (c, xc) in x.iter().enumerate() {
+                e += a[(r, c)] * xc;
+            }
+            sum += e * e;
+        }
+        sum.sqrt()
+    }
     /// The augmented `A = [A_1; ...; A_l]` (`m x n`).
     pub fn a(&self) -> DMatrixView<'_, f64> {
         self.a.view((0, 0), (self.rows(), self.n))
@@ -381,6 +399,19 @@ mod tests {
             .unwrap();
         s.push(dmatrix![7.0, 8.0].as_view(), &[30.0]).unwrap();
         s
+    }
+
+    #[test]
+    fn task_residuals_are_the_norms_of_each_tasks_rows_of_a_x_minus_b() {
+        let s = three_tasks();
+        let x = [0.5, -1.25];
+        // By hand: A_1 x - b_1 = [-12]; A_2 x - b_2 = [-23.5, -26]; A_3 x - b_3 = [-36.5].
+        let expected = [12.0, (23.5_f64.powi(2) + 26.0_f64.powi(2)).sqrt(), 36.5];
+        for (k, e) in expected.iter().enumerate() {
+            assert!((s.task_residual(k, &x) - e).abs() < 1e-12, "task {k}");
+        }
+        // With the target scaled to zero: ||A_2 x|| = ||[-3.5, -5]||.
+        assert!((s.scaled_residual(1, &x, 0.0) - 37.25_f64.sqrt()).abs() < 1e-12);
     }
 
     #[test]
