@@ -241,3 +241,43 @@ fn bad_files_and_arguments_exit_2_with_the_place_of_the_fault() {
     }
     assert_input_error(&[&good, "--solver", "qp"], &["qp"]);
 }
+
+/// The stack of the first tick at which `tpm report`'s undamped same-state check finds the
+/// two algorithms apart (docs/report.md): five near-singular tasks, then the joint-centring
+/// rest (identity rows). Undamped, the TPM keeps every higher task's residual at rounding
+/// level, while Siciliano–Slotine's projector `P_k` carries round-off above the rank cut,
+/// which the identity rows invert: its command is about 1e13 rad/s and no task is met.
+/// Without the rest the two agree.
+#[test]
+fn undamped_siciliano_slotine_loses_the_priority_where_the_tpm_keeps_it() {
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/undamped-ss-loses-priority.json"
+    );
+    let undamped =
+        |file: &str, solver: &str| json(&[file, "--solver", solver, "--damping", "0", "--json"]);
+    let (tpm, ss) = (undamped(file, "tpm"), undamped(file, "ss"));
+    let (r_tpm, r_ss) = (floats(&tpm["residuals"]), floats(&ss["residuals"]));
+    assert_eq!(r_tpm.len(), 6);
+    for k in 0..5 {
+        assert!(r_tpm[k] < 1e-9, "TPM task {k}: residual {}", r_tpm[k]);
+        assert!(
+            r_ss[k] > 1e6,
+            "Siciliano–Slotine task {k}: residual {}",
+            r_ss[k]
+        );
+    }
+
+    let mut stack: Value = serde_json::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
+    stack["tasks"].as_array_mut().unwrap().pop();
+    let no_rest = scratch("undamped-without-rest.json", &stack.to_string());
+    let x_tpm = floats(&undamped(&no_rest, "tpm")["x"]);
+    let x_ss = floats(&undamped(&no_rest, "ss")["x"]);
+    let size = x_tpm.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+    for (a, b) in x_tpm.iter().zip(&x_ss) {
+        assert!(
+            (a - b).abs() / size < 1e-8,
+            "without the rest: {x_tpm:?} against {x_ss:?}"
+        );
+    }
+}

@@ -48,6 +48,12 @@ pub struct SolverComparison {
     pub undamped_ticks_over_tolerance: u64,
     /// The smallest undamped max|q_dot| among those ticks (rad/s).
     pub undamped_over_tolerance_min_rate: f64,
+    /// On those ticks, the largest task residual of the stack at the undamped solution
+    /// ([`crate::ShadowStats::undamped_over_tolerance_residuals`]): its median and maximum,
+    /// for (TPM, Siciliano–Slotine).
+    pub undamped_over_tolerance_residual_median: [Option<f64>; 2],
+    /// The maximum of the same.
+    pub undamped_over_tolerance_residual_max: [Option<f64>; 2],
 }
 
 /// The q-th quantile (0..=1) of sorted values, nearest rank.
@@ -66,6 +72,7 @@ pub fn solver_comparison(runs: &[RunResult]) -> SolverComparison {
         ..SolverComparison::default()
     };
     let mut damped = Vec::new();
+    let mut residuals: Vec<[f64; 2]> = Vec::new();
     for tpm in runs.iter().filter(|r| r.solver == SolverKind::Tpm) {
         let key = format!("{}-{}", tpm.scene, tpm.policy.as_str());
         if let Some(ss) = runs.iter().find(|r| {
@@ -92,7 +99,14 @@ pub fn solver_comparison(runs: &[RunResult]) -> SolverComparison {
                 .undamped_over_tolerance_min_rate
                 .min(s.undamped_over_tolerance_min_rate);
             damped.extend_from_slice(&s.damped);
+            residuals.extend_from_slice(&s.undamped_over_tolerance_residuals);
         }
+    }
+    for i in 0..2 {
+        let mut r: Vec<f64> = residuals.iter().map(|r| r[i]).collect();
+        r.sort_by(f64::total_cmp);
+        c.undamped_over_tolerance_residual_median[i] = quantile(&r, 0.5);
+        c.undamped_over_tolerance_residual_max[i] = r.last().copied();
     }
     damped.sort_by(f64::total_cmp);
     c.same_state_damped_median = quantile(&damped, 0.5);
@@ -581,8 +595,15 @@ fn comparison_markdown(comparison: &SolverComparison) -> String {
         TOLERANCE_SAME_STATE,
         if comparison.undamped_ticks_over_tolerance > 0 {
             format!(
-                ", all with an undamped command of at least {:.3e} rad/s (near-singular stacks)",
-                comparison.undamped_over_tolerance_min_rate
+                ", all with an undamped command of at least {:.3e} rad/s (near-singular stacks); \
+                 there the stack's largest task residual ||A_k q̇ - b_k|| at the undamped \
+                 solution is {} (median; at most {}) with the TPM and {} (at most {}) with \
+                 Siciliano–Slotine",
+                comparison.undamped_over_tolerance_min_rate,
+                number(comparison.undamped_over_tolerance_residual_median[0]),
+                number(comparison.undamped_over_tolerance_residual_max[0]),
+                number(comparison.undamped_over_tolerance_residual_median[1]),
+                number(comparison.undamped_over_tolerance_residual_max[1]),
             )
         } else {
             String::new()

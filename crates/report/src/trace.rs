@@ -178,6 +178,10 @@ pub struct ShadowStats {
     pub undamped_ticks_over_tolerance: u64,
     /// The smallest undamped max|q_dot_tpm| among those ticks (rad/s).
     pub undamped_over_tolerance_min_rate: f64,
+    /// At each of those ticks, the largest task residual `||A_k q_dot - b_k||` of the stack
+    /// (without the joint-centring rest) at the undamped solution of (TPM, Siciliano–Slotine):
+    /// which of the two kept the priority where they part.
+    pub undamped_over_tolerance_residuals: Vec<[f64; 2]>,
 }
 
 impl Default for ShadowStats {
@@ -192,8 +196,17 @@ impl Default for ShadowStats {
             undamped_max_rel_all: 0.0,
             undamped_ticks_over_tolerance: 0,
             undamped_over_tolerance_min_rate: f64::INFINITY,
+            undamped_over_tolerance_residuals: Vec::new(),
         }
     }
+}
+
+/// The largest task residual of `c`'s last stack at its solver output.
+fn worst_residual(c: &Controller) -> f64 {
+    let (stack, x) = (c.stack(), c.record().qdot_solver.as_slice());
+    (0..stack.len())
+        .map(|k| stack.task_residual(k, x))
+        .fold(0.0, f64::max)
 }
 
 /// rad/s: an undamped command above this marks a near-singular stack (the arm's limits are
@@ -253,6 +266,8 @@ impl Shadow {
                     s.undamped_ticks_over_tolerance += 1;
                     s.undamped_over_tolerance_min_rate =
                         s.undamped_over_tolerance_min_rate.min(size);
+                    s.undamped_over_tolerance_residuals
+                        .push([worst_residual(tpm), worst_residual(ss)]);
                 }
                 if size.is_finite() && size <= ILL_CONDITIONED_RATE {
                     s.undamped_max_abs = s.undamped_max_abs.max(diff);
