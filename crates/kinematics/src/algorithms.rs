@@ -99,7 +99,11 @@ fn any_chain(chain: &Chain, data: &mut KinematicsData, q: &[f64]) {
 /// all finite or all NaN: a NaN half angle makes all four of `m` NaN), so
 /// `pos + rot * 0 == pos + (rot.w - rot.w)` bit for bit, -0 + +0 = +0 included. The axes and
 /// origins go to `data.lanes` (one coordinate to an array, for the Jacobians on SSE2) instead
-/// of `axes_world` and `origins_world`.
+/// of `axes_world` and `origins_world`. The loop stores only each joint's body pose (its child
+/// link's frame, [`Chain::joint_frames`]); the frames after fixed joints are placed after it
+/// from their bodies' stored poses, the same rotation and position read back (the loop's
+/// search for a joint's frames, and the set-up of their `body · offset`, cost more than the
+/// joint step's arithmetic).
 fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q: &[f64; N]) {
     let half: [(f64, f64); N] = std::array::from_fn(|j| (0.5 * q[j]).sin_cos());
     let joints: &[_; N] = chain.joints.as_slice().try_into().expect("N joints");
@@ -115,6 +119,7 @@ fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q:
     let frames = chain.frames.as_slice();
     let world = &mut data.frames_world[..frames.len()];
     let is_body = &chain.frame_is_body[..frames.len()];
+    let joint_frames: &[usize; N] = chain.joint_frames.as_slice().try_into().expect("N joints");
     let mut rot = UnitQuaternion::identity();
     let mut pos = Vector3::zeros();
     let mut f = 0;
@@ -144,10 +149,13 @@ fn revolute_z_chain<const N: usize>(chain: &Chain, data: &mut KinematicsData, q:
             data.axes_world[j] = axis;
             data.origins_world[j] = joint_pos;
         }
-        while f < frames.len() && frames[f].moved_by == j + 1 {
-            world[f] = place_frame(is_body[f], &frames[f].offset_local, &rot, &pos);
-            f += 1;
-        }
+        world[joint_frames[j]] = Isometry3::from_parts(Translation3::from(pos), rot);
+    }
+    // the frames after fixed joints, from their bodies' poses (the same rotation and position
+    // as in the chain's loop, read back)
+    for &(f, body) in &chain.frames_on_bodies {
+        let (rot, pos) = (world[body].rotation, world[body].translation.vector);
+        world[f] = place_frame(is_body[f], &frames[f].offset_local, &rot, &pos);
     }
 }
 

@@ -69,6 +69,11 @@ pub struct Chain {
     pub(crate) origin_at_zero: Vec<bool>,
     /// Whether every joint is [`Motion::RevoluteZ`] (the fixed-size forward kinematics).
     pub(crate) all_revolute_z: bool,
+    /// The frame of each joint's child link (its body, placed as the joint leaves it).
+    pub(crate) joint_frames: Vec<usize>,
+    /// The other frames moved by a joint, each with its body's frame (`joint_frames` of its
+    /// `moved_by - 1`): placed after the chain, from the body's pose.
+    pub(crate) frames_on_bodies: Vec<(usize, usize)>,
 }
 
 impl Chain {
@@ -283,6 +288,8 @@ impl Builder {
                 frame_is_body: Vec::new(),
                 origin_at_zero: Vec::new(),
                 all_revolute_z: true,
+                joint_frames: Vec::new(),
+                frames_on_bodies: Vec::new(),
             },
             offset: Isometry3::identity(),
         };
@@ -324,6 +331,7 @@ impl Builder {
         let child = joint.child_link.clone();
         self.chain.joints.push(joint);
         self.offset = Isometry3::identity();
+        self.chain.joint_frames.push(self.chain.frames.len());
         self.push_frame(&child);
     }
 
@@ -333,6 +341,14 @@ impl Builder {
             .motions
             .iter()
             .all(|m| matches!(m, Motion::RevoluteZ));
+        let chain = &mut self.chain;
+        chain.frames_on_bodies = (0..chain.frames.len())
+            .filter(|f| !chain.joint_frames.contains(f))
+            .filter_map(|f| {
+                let moved_by = chain.frames[f].moved_by;
+                (moved_by > 0).then(|| (f, chain.joint_frames[moved_by - 1]))
+            })
+            .collect();
         self.chain
     }
 }
