@@ -171,10 +171,11 @@ static PREFIX: [f64; 2 * JointLanes::JOINTS] = {
 #[inline]
 #[target_feature(enable = "sse2")]
 fn below(v: &Pair, m: usize, k: usize) -> Pair {
+    debug_assert!(m <= JointLanes::JOINTS && 2 * k + 1 < JointLanes::JOINTS);
     let start = JointLanes::JOINTS + 2 * k - m;
-    let mask: &[f64; 2] = PREFIX[start..start + 2].try_into().expect("2");
-    // SAFETY: two f64 from a `[f64; 2]`.
-    let mask = unsafe { _mm_loadu_pd(mask.as_ptr()) };
+    // SAFETY: two f64 of PREFIX: m <= JOINTS (asserted by the callers) and 2k + 1 < JOINTS (a
+    // pair of lanes), so 0 <= start and start + 2 <= 2 JOINTS.
+    let mask = unsafe { _mm_loadu_pd(PREFIX.as_ptr().add(start)) };
     Pair {
         x: _mm_and_pd(v.x, mask),
         y: _mm_and_pd(v.y, mask),
