@@ -657,17 +657,14 @@ fn printed_resolution_is_half_the_last_digit() {
     assert_eq!(resolution("12"), 0.5);
 }
 
-/// docs/report.md: the font is `TPM_FONT` if set. A `TPM_FONT` that names no readable file is
-/// not used; `tpm report` says so (naming the path) instead of silently drawing with another
-/// font, and goes on.
-#[test]
-fn report_warns_of_a_tpm_font_it_cannot_read() {
+/// The stderr of a short `tpm report` into `out` (a name under the test's scratch folder) with
+/// `TPM_FONT` set to `font`, which must succeed.
+fn report_stderr_with_font(font: &Path, out: &str) -> String {
     let root = env!("CARGO_MANIFEST_DIR");
-    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("report_cli_font");
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(out);
     let _ = std::fs::remove_dir_all(&out);
-    let font = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("no-such-font.ttf");
     let output = Command::new(env!("CARGO_BIN_EXE_tpm"))
-        .env("TPM_FONT", &font)
+        .env("TPM_FONT", font)
         .args(["report", "--duration", "0.01", "--physics", "none"])
         .arg("--scenes")
         .arg(Path::new(root).join("scenes"))
@@ -675,8 +672,18 @@ fn report_warns_of_a_tpm_font_it_cannot_read() {
         .arg(&out)
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
     assert!(output.status.success(), "{stderr}");
+    stderr
+}
+
+/// docs/report.md: the font is `TPM_FONT` if set. A `TPM_FONT` that names no readable file is
+/// not used; `tpm report` says so (naming the path) instead of silently drawing with another
+/// font, and goes on.
+#[test]
+fn report_warns_of_a_tpm_font_it_cannot_read() {
+    let font = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("no-such-font.ttf");
+    let stderr = report_stderr_with_font(&font, "report_cli_font");
     let warning = format!("warning: TPM_FONT={}: cannot read it", font.display());
     assert!(stderr.contains(&warning), "`{warning}` not in: {stderr}");
 }
@@ -686,21 +693,8 @@ fn report_warns_of_a_tpm_font_it_cannot_read() {
 /// word.
 #[test]
 fn report_warns_of_a_tpm_font_that_is_not_a_font() {
-    let root = env!("CARGO_MANIFEST_DIR");
-    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("report_cli_not_a_font");
-    let _ = std::fs::remove_dir_all(&out);
-    let font = Path::new(root).join("README.md");
-    let output = Command::new(env!("CARGO_BIN_EXE_tpm"))
-        .env("TPM_FONT", &font)
-        .args(["report", "--duration", "0.01", "--physics", "none"])
-        .arg("--scenes")
-        .arg(Path::new(root).join("scenes"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(output.status.success(), "{stderr}");
+    let font = Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md");
+    let stderr = report_stderr_with_font(&font, "report_cli_not_a_font");
     let warning = format!(
         "warning: TPM_FONT={}: not a TrueType or OpenType font",
         font.display()

@@ -199,9 +199,10 @@ mod lanes {
         _mm_shuffle_pd, _mm_unpackhi_pd, _mm_unpacklo_pd, _mm_xor_pd,
     };
 
+    /// The low lane.
     #[inline]
     #[target_feature(enable = "sse2")]
-    fn lo(v: __m128d) -> f64 {
+    pub(super) fn lo(v: __m128d) -> f64 {
         _mm_cvtsd_f64(v)
     }
 

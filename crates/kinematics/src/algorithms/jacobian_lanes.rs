@@ -5,11 +5,12 @@
 //! `linear_column`, so the same bits (a NaN's sign aside). A joint that does not move the point
 //! gives the general path's `Vector3::zeros()`: a stored +0, or a lane and-ed with a zero mask.
 
+use super::lanes::lo;
 use crate::data::JointLanes;
 use nalgebra::Vector3;
 use std::arch::x86_64::{
-    __m128d, _mm_add_pd, _mm_and_pd, _mm_cvtsd_f64, _mm_load_pd, _mm_loadu_pd, _mm_mul_pd,
-    _mm_set1_pd, _mm_shuffle_pd, _mm_storeu_pd, _mm_sub_pd, _mm_unpackhi_pd, _mm_unpacklo_pd,
+    __m128d, _mm_add_pd, _mm_and_pd, _mm_load_pd, _mm_loadu_pd, _mm_mul_pd, _mm_set1_pd,
+    _mm_shuffle_pd, _mm_storeu_pd, _mm_sub_pd, _mm_unpackhi_pd, _mm_unpacklo_pd,
 };
 
 /// The three coordinates of a vector for two joints (or one vector in both lanes).
@@ -66,12 +67,6 @@ fn columns(lanes: &JointLanes, k: usize, p: &Pair) -> Pair {
         y: _mm_sub_pd(_mm_mul_pd(a.z, dx), _mm_mul_pd(a.x, dz)),
         z: _mm_sub_pd(_mm_mul_pd(a.x, dy), _mm_mul_pd(a.y, dx)),
     }
-}
-
-#[inline]
-#[target_feature(enable = "sse2")]
-fn lo(v: __m128d) -> f64 {
-    _mm_cvtsd_f64(v)
 }
 
 #[inline]
