@@ -559,7 +559,7 @@ impl SnsSolver {
                         self.x_full[j] = self.fixed[j].unwrap_or(self.xs[j]);
                     }
                 }
-                let rk = self.residual(stack, k, &self.x_full, 1.0);
+                let rk = stack.scaled_residual(k, &self.x_full, 1.0);
                 if free && reachable.is_none() {
                     reachable = Some(rk);
                 }
@@ -577,7 +577,7 @@ impl SnsSolver {
                 let broken = short
                     || (0..k).any(|i| {
                         !self.dropped[i]
-                            && self.residual(stack, i, &self.x_full, self.sol.scales[i])
+                            && stack.scaled_residual(i, &self.x_full, self.sol.scales[i])
                                 > self.reference[i] + tol(stack, i)
                     });
                 if broken {
@@ -638,7 +638,7 @@ impl SnsSolver {
             self.fixed.copy_from_slice(&self.best_fixed);
             self.x_accepted.copy_from_slice(&self.best_x);
             let x = std::mem::take(&mut self.best_x);
-            self.reference[k] = self.residual(stack, k, &x, best_scale);
+            self.reference[k] = stack.scaled_residual(k, &x, best_scale);
             self.best_x = x;
         } else {
             self.sol.scales[k] = 0.0;
@@ -694,7 +694,7 @@ impl SnsSolver {
     ) -> Result<f64, PriorityError> {
         self.solve_first(kind, stack, damping, k + 1, None, true)?;
         self.x_a.copy_from_slice(&self.xs);
-        Ok(self.residual(stack, k, &self.x_a, 1.0))
+        Ok(stack.scaled_residual(k, &self.x_a, 1.0))
     }
 
     /// `xs` = the solution of [`SnsSolver::build`]'s stack of the first `len` tasks (with no
@@ -857,11 +857,6 @@ impl SnsSolver {
                 let _ = self.work.fix_variable(j, *v);
             }
         }
-    }
-
-    /// `||A_i x - s b_i||` on the unmodified stack.
-    fn residual(&self, stack: &Stack, i: usize, x: &[f64], s: f64) -> f64 {
-        stack.scaled_residual(i, x, s)
     }
 }
 
