@@ -71,6 +71,21 @@ fn bench(c: &mut Criterion) {
         let mut controller = Controller::new(chain.clone(), cfg, circle.clone()).unwrap();
         follow(&mut group, name, &mut controller, &ball);
     }
+    // The report's stack with joint centring below it (scenes/far.toml's `posture_gain`): the
+    // bounded solve's rest task, n identity rows in every solve.
+    let cfg = ControllerConfig {
+        policy: Policy::OnDanger,
+        control_points: control::ControlPointSpec::report_set(),
+        posture_gain: 0.5,
+        ..ControllerConfig::default()
+    };
+    let mut controller = Controller::new(chain.clone(), cfg, circle.clone()).unwrap();
+    follow(
+        &mut group,
+        "seed_report_points_posture_on_danger_tpm",
+        &mut controller,
+        &ball,
+    );
     // The report's stack with a pose task (position and orientation, 6 rows) for the position
     // task: issue 12's pose-task tick.
     let d = ControllerConfig::default();

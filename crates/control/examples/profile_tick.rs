@@ -11,7 +11,8 @@
 //! report's control points under on-danger with the position and velocity limits only (`off`)
 //! or with the LWR4's acceleration limits (`on`), the same under always (`always`), and the
 //! default point set (with the forearm segment) under always (`default`), and `on` with a pose
-//! task (position and orientation) for the position task (`pose`). It prints the sum of
+//! task (position and orientation) for the position task (`pose`) or with scenes/far.toml's
+//! joint centring below the stack (`posture`, `posture_gain = 0.5`). It prints the sum of
 //! the first joint's command, which changes when the arithmetic does.
 
 use control::{
@@ -29,7 +30,7 @@ fn main() {
             Policy::OnDanger,
             ControlPointSpec::report_set(),
         ),
-        "on" => (
+        "on" | "posture" => (
             LimitsSpec::lwr4(),
             Policy::OnDanger,
             ControlPointSpec::report_set(),
@@ -53,7 +54,9 @@ fn main() {
             },
         ),
         other => {
-            eprintln!("error: unknown case `{other}`: expected off, on, always, default or pose");
+            eprintln!(
+                "error: unknown case `{other}`: expected off, on, always, default, pose or posture"
+            );
             std::process::exit(2);
         }
     };
@@ -94,6 +97,7 @@ fn main() {
         control_points: points,
         limits,
         tasks,
+        posture_gain: if case == "posture" { 0.5 } else { 0.0 },
         ..d
     };
     let mut controller =
