@@ -134,6 +134,12 @@ pub(crate) struct Workspace {
     pub t1: Vec<f64>,
     pub t2: Vec<f64>,
     pub dependent: Vec<bool>,
+    /// TPM: the start row of the last solve's rest task when it took the closed form
+    /// (`crate::tpm` module docs), which variables that task holds, and its damping factor
+    /// `1 / (1 + lambda^2)` (0 where the task has rank 0).
+    pub rest: Option<usize>,
+    pub rest_free: Vec<bool>,
+    pub rest_c: f64,
 }
 
 /// A workspace for solving stacks on `n` joints with up to `max_rows` rows in `max_tasks`
@@ -182,6 +188,9 @@ impl Solver {
             t1: vec![0.0; big],
             t2: vec![0.0; big],
             dependent: vec![false; mr],
+            rest: None,
+            rest_free: vec![false; n],
+            rest_c: 0.0,
         };
         let sol = Solution {
             kind: SolverKind::Tpm,
@@ -242,7 +251,7 @@ impl Solver {
     /// Forms the F of the last solve if [`Solver::with_f`]`(false)` skipped it (TPM only).
     pub(crate) fn finish_f(&mut self) {
         if std::mem::take(&mut self.f_pending) {
-            crate::tpm::fill_f(&self.ws, &mut self.sol);
+            crate::tpm::fill_f(&mut self.ws, &mut self.sol);
             self.sol.has_f = true;
         }
     }
@@ -273,18 +282,21 @@ impl Solver {
         sol.ranks.clear();
         sol.sigma_known.clear();
         match kind {
-            SolverKind::Tpm => crate::tpm::solve(stack, damping, cut, &mut self.ws, sol, self.x_on),
+            SolverKind::Tpm => {
+                crate::tpm::solve(stack, damping, cut, &mut self.ws, sol, self.x_on, true)
+            }
             SolverKind::SicilianoSlotine => {
                 crate::ss::solve(stack, damping, cut, &mut self.ws, sol)
             }
             SolverKind::Pinv => {
-                crate::tpm::solve(stack, damping, cut, &mut self.ws, sol, true);
+                // Its own x and F from the generic factorization (it overwrites Q).
+                crate::tpm::solve(stack, damping, cut, &mut self.ws, sol, true, false);
                 crate::ss::solve_pinv(stack, damping, cut, &mut self.ws, sol);
             }
         }
         let tpm = kind == SolverKind::Tpm;
         if tpm && self.f_on {
-            crate::tpm::fill_f(&self.ws, sol);
+            crate::tpm::fill_f(&mut self.ws, sol);
         }
         sol.has_f = tpm && self.f_on;
         self.f_pending = tpm && !self.f_on;

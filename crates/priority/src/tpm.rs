@@ -15,6 +15,17 @@
 //! zero anyway). `E^T b` is accumulated during the elimination; the literal `A^# F b` with a
 //! Moore–Penrose `A^#` is the cross-check in tests/literal_formula.rs. This route never divides
 //! by a small diagonal of R, so it keeps the damping's bound.
+//!
+//! A rest task at the bottom, `x_j = r_j` on the free variables S (rows `e_j^T`, zero rows for
+//! the variables a bounded solve substituted, whose columns are zero in every higher row), has
+//! a closed form. The Gram–Schmidt of its columns leaves an orthonormal basis `Q_k` of what the
+//! higher tasks leave free on S, so `R_kk` has orthonormal rows (singular values 1) and
+//! `P_k R_kk = c Pi` with `Pi = I_S - Q_h Q_h^T` (`Q_h` the higher tasks' Q) and
+//! `c = 1 / (1 + lambda^2)` (its damping: `lambda_max` when it has dependent rows, as
+//! [`pivot_pinv`] damps such a pivot). Hence `x = x_h + c Pi r` and `G_kk = c Pi`, the blocks
+//! above it the higher rows' R columns `Q_h^T e_j` after their elimination (less
+//! `C c Pi = 0`): no Gram–Schmidt of its n columns and no n x n pivot, which cost more than the
+//! rest of a 7-joint stack (docs/benchmarks.md, "The twelfth session").
 
 #![allow(clippy::needless_range_loop)]
 
@@ -41,6 +52,10 @@ macro_rules! sized {
     };
 }
 
+/// [`SolverKind::Tpm`]'s solve of `stack` into `ws` and `sol`; x only where `x_on`, a last rest
+/// task in closed form where `closed_rest` (module docs).
+///
+/// [`SolverKind::Tpm`]: crate::SolverKind::Tpm
 pub(crate) fn solve(
     stack: &Stack,
     damping: &Damping,
@@ -48,11 +63,24 @@ pub(crate) fn solve(
     ws: &mut Workspace,
     sol: &mut Solution,
     x_on: bool,
+    closed_rest: bool,
 ) {
-    // The common arm sizes get loops of constant length, which the compiler unrolls.
-    sized!(stack.n(), [6, 7], qr(stack, cut, ws));
-    eliminate(stack, damping, cut, ws, sol);
     let (n, m) = (stack.n(), stack.rows());
+    ws.rest = if closed_rest {
+        rest_tail(stack, &mut ws.rest_free)
+    } else {
+        None
+    };
+    let (tasks, m_h) = match ws.rest {
+        Some(s) => (stack.len() - 1, s),
+        None => (stack.len(), m),
+    };
+    // The common arm sizes get loops of constant length, which the compiler unrolls.
+    sized!(n, [6, 7], qr(stack, m_h, cut, ws));
+    eliminate(stack, tasks, m_h, damping, cut, ws, sol);
+    if ws.rest.is_some() {
+        rest_level(ws, m_h, n, damping, sol);
+    }
     // x = Q E^T b
     if x_on {
         let (_, b) = stack.raw();
@@ -63,8 +91,11 @@ pub(crate) fn solve(
 }
 
 /// F = G^T of the last [`solve`] into `sol.f`, from G in `ws.g` (which only the next solve
-/// overwrites).
-pub(crate) fn fill_f(ws: &Workspace, sol: &mut Solution) {
+/// overwrites; a closed-form rest task's blocks are written into it first).
+pub(crate) fn fill_f(ws: &mut Workspace, sol: &mut Solution) {
+    if let Some(s) = ws.rest {
+        rest_blocks(ws, &sol.starts, s, sol.m - s);
+    }
     let (m, mr) = (sol.m, ws.mr);
     for (c, f_col) in sol
         .f
@@ -92,7 +123,13 @@ pub(crate) fn resolve(
     rows: usize,
     x: &mut [f64],
 ) {
-    sized!(n, [6, 7], resolve_of(ws, starts, n, b, rows, x));
+    match ws.rest {
+        Some(s) if rows > s => {
+            sized!(n, [6, 7], resolve_of(ws, starts, n, b, s, x));
+            add_rest(ws, s, n, &b[s..s + n], x);
+        }
+        _ => sized!(n, [6, 7], resolve_of(ws, starts, n, b, rows, x)),
+    }
 }
 
 /// [`resolve`] with `N` = n when it is known at compile time, 0 when it is not.
@@ -139,15 +176,15 @@ fn resolve_of<const N: usize>(
     }
 }
 
-/// Classical Gram–Schmidt with selective re-orthogonalization on the columns of `A^T`, in stack
-/// order: `A^T = Q R`, R upper triangular (m x m), written into `ws.g` where the elimination
-/// works on it in place. A column whose remainder has norm at most
+/// Classical Gram–Schmidt with selective re-orthogonalization on the first `m` columns of
+/// `A^T`, in stack order: `A^T = Q R`, R upper triangular (m x m), written into `ws.g` where the
+/// elimination works on it in place. A column whose remainder has norm at most
 /// `cut` is dependent: zero Q column and zero R row. `N` is n when it is known at compile time,
 /// 0 when it is not (the same code, the same arithmetic in the same order).
-fn qr<const N: usize>(stack: &Stack, cut: f64, ws: &mut Workspace) {
+fn qr<const N: usize>(stack: &Stack, m: usize, cut: f64, ws: &mut Workspace) {
     debug_assert!(N == 0 || N == stack.n());
+    debug_assert!(m <= stack.rows());
     let n = if N > 0 { N } else { stack.n() };
-    let m = stack.rows();
     let mr = ws.mr;
     let (a, _) = stack.raw();
     let lda = stack.max_rows();
@@ -214,14 +251,22 @@ fn qr<const N: usize>(stack: &Stack, cut: f64, ws: &mut Workspace) {
     // no later column projects on a dependent q_i.
 }
 
-/// Block Gauss–Jordan on R (§1.3), in place in `ws.g`: for each task k in order, block row k times the damped
+/// Block Gauss–Jordan on R (§1.3), in place in `ws.g`, of the first `tasks` tasks (their `m`
+/// rows): for each task k in order, block row k times the damped
 /// pseudo-inverse `P_k` of its pivot `R_kk`, then the blocks above the pivot eliminated with
 /// it. Keeps what `w = E^T b` needs ([`resolve`]): each `G_ik` as it stands before step k, and
 /// each pivot's `P_k` (or `R_kk`, where it is inverted by triangular solves).
-fn eliminate(stack: &Stack, damping: &Damping, cut: f64, ws: &mut Workspace, sol: &mut Solution) {
-    let m = stack.rows();
+fn eliminate(
+    stack: &Stack,
+    tasks: usize,
+    m: usize,
+    damping: &Damping,
+    cut: f64,
+    ws: &mut Workspace,
+    sol: &mut Solution,
+) {
     let mr = ws.mr;
-    for k in 0..stack.len() {
+    for k in 0..tasks {
         let rows = stack.task_rows(k);
         let (s, mk) = (rows.start, rows.len());
         let (rank, known, by_pk) = pivot_pinv(ws, s, mk, damping, cut, &mut sol.sigma);
@@ -315,6 +360,172 @@ fn block_row<const M: usize>(ws: &mut Workspace, s: usize, mk: usize, m: usize, 
                     sum += pk[j * mk + a] * t[j];
                 }
                 col[a] = sum;
+            }
+        }
+    }
+}
+
+/// The start row of `stack`'s last task when it is a rest task with a closed form (module
+/// docs): below at least one task, n rows, row j `e_j^T` (j free, noted in `free`) or zero,
+/// at least one free, and column j of every higher row zero where row j is (as
+/// [`Stack::fix_variable`] leaves a substituted variable).
+fn rest_tail(stack: &Stack, free: &mut [bool]) -> Option<usize> {
+    let (n, l) = (stack.n(), stack.len());
+    if l < 2 || stack.task_rows(l - 1).len() != n {
+        return None;
+    }
+    let s = stack.task_rows(l - 1).start;
+    let (a, _) = stack.raw();
+    let lda = stack.max_rows();
+    for (r, f) in free.iter_mut().enumerate().take(n) {
+        for c in (0..n).filter(|&c| c != r) {
+            if a[c * lda + s + r] != 0.0 {
+                return None;
+            }
+        }
+        let diagonal = a[r * lda + s + r];
+        if diagonal != 1.0 && diagonal != 0.0 {
+            return None;
+        }
+        *f = diagonal == 1.0;
+    }
+    let free = &free[..n];
+    let substituted_clean =
+        (0..n).all(|j| free[j] || a[j * lda..j * lda + s].iter().all(|&v| v == 0.0));
+    (free.contains(&true) && substituted_clean).then_some(s)
+}
+
+/// The closed-form rest task's state and damping factor, after the higher tasks' Gram–Schmidt
+/// (their `s` rows) and elimination: its rank is the free variables' count less the higher
+/// tasks' rank; `c = 1 / (1 + lambda^2)` with lambda as [`pivot_pinv`] would damp its pivot
+/// (`R_kk = I` when the higher tasks have rank 0, else orthonormal rows and dependent ones).
+fn rest_level(ws: &mut Workspace, s: usize, n: usize, damping: &Damping, sol: &mut Solution) {
+    let rank_h = ws.dependent[..s].iter().filter(|&&d| !d).count();
+    let free = ws.rest_free[..n].iter().filter(|&&f| f).count();
+    let rank = free.saturating_sub(rank_h);
+    push_state(sol, rank, n, false);
+    let s_min = if rank == n { 1.0 } else { 0.0 };
+    ws.rest_c = if rank == 0 {
+        0.0
+    } else {
+        1.0 / (1.0 + damping.lambda_squared(s_min))
+    };
+}
+
+/// `x += c Pi r`, the closed-form rest task's part of x for its targets `r` (module docs):
+/// `Pi r = r_S - Q_h Q_h^T r_S`, with `Q_h` the first `s` columns of Q.
+fn add_rest(ws: &mut Workspace, s: usize, n: usize, r: &[f64], x: &mut [f64]) {
+    let c = ws.rest_c;
+    if c == 0.0 {
+        return;
+    }
+    let t = &mut ws.t2[..n];
+    for (j, t) in t.iter_mut().enumerate() {
+        *t = if ws.rest_free[j] { r[j] } else { 0.0 };
+    }
+    for i in 0..s {
+        ws.coef[i] = dot(&ws.q[i * n..i * n + n], t);
+    }
+    for i in (0..s).filter(|&i| ws.coef[i] != 0.0) {
+        let (qi, d) = (&ws.q[i * n..i * n + n], ws.coef[i]);
+        for (t, q) in t.iter_mut().zip(qi) {
+            *t -= d * q;
+        }
+    }
+    for (x, t) in x[..n].iter_mut().zip(t.iter()) {
+        *x += c * t;
+    }
+}
+
+/// The closed-form rest task's blocks of G (rows and columns `s..s + n`), as the generic
+/// elimination leaves them: above it `C`, the higher rows' R columns `Q_h^T e_j` (j free)
+/// after the higher tasks' elimination steps (its own step subtracts `C c Pi = 0`: `Pi`
+/// projects out `Q_h`), `G_kk = c Pi`, zero left of it.
+fn rest_blocks(ws: &mut Workspace, starts: &[usize], s: usize, n: usize) {
+    let mr = ws.mr;
+    let c = ws.rest_c;
+    // Pi = I_S - Q_h Q_h^T on the free variables (ld n, in `ws.p`).
+    for b in 0..n {
+        for a in 0..n {
+            let both = ws.rest_free[a] && ws.rest_free[b];
+            ws.p[b * n + a] = if both {
+                let qq: f64 = (0..s).map(|i| ws.q[i * n + a] * ws.q[i * n + b]).sum();
+                f64::from(u8::from(a == b)) - qq
+            } else {
+                0.0
+            };
+        }
+    }
+    for j in 0..n {
+        let col = &mut ws.g[(s + j) * mr..(s + j) * mr + s + n];
+        for (i, g) in col[..s].iter_mut().enumerate() {
+            *g = if ws.rest_free[j] {
+                ws.q[i * n + j]
+            } else {
+                0.0
+            };
+        }
+        apply_e(
+            &ws.above,
+            &ws.pivots,
+            &ws.triangular,
+            &mut ws.t1,
+            mr,
+            starts,
+            s,
+            &mut col[..s],
+        );
+        for (a, g) in col[s..].iter_mut().enumerate() {
+            *g = c * ws.p[j * n + a];
+        }
+    }
+    for col in 0..s {
+        ws.g[col * mr + s..col * mr + s + n].fill(0.0);
+    }
+}
+
+/// The higher tasks' elimination steps (the first `s` rows) applied to a column `v` of R, as
+/// [`eliminate`] applies them to the columns right of every pivot: block row k times `P_k`
+/// (by back substitution with `R_kk` where `triangular`), then the rows above it less their
+/// kept `G_ik` times it.
+#[allow(clippy::too_many_arguments)]
+fn apply_e(
+    above: &[f64],
+    pivots: &[f64],
+    triangular: &[bool],
+    t: &mut [f64],
+    mr: usize,
+    starts: &[usize],
+    s: usize,
+    v: &mut [f64],
+) {
+    for k in starts.windows(2).take_while(|r| r[0] < s) {
+        let (sk, mk) = (k[0], k[1] - k[0]);
+        if triangular[sk] {
+            for j in (0..mk).rev() {
+                let rj = &pivots[(sk + j) * mr + sk..(sk + j) * mr + sk + j + 1];
+                let yj = v[sk + j] / rj[j];
+                v[sk + j] = yj;
+                for (y, r) in v[sk..sk + j].iter_mut().zip(&rj[..j]) {
+                    *y -= r * yj;
+                }
+            }
+        } else if mk == 1 {
+            v[sk] *= pivots[sk * mr];
+        } else {
+            let pk = &pivots[sk * mr..sk * mr + mk * mk];
+            t[..mk].copy_from_slice(&v[sk..sk + mk]);
+            for a in 0..mk {
+                v[sk + a] = (0..mk).map(|j| pk[j * mk + a] * t[j]).sum();
+            }
+        }
+        let (up, pivot) = v.split_at_mut(sk);
+        for (j, &g) in pivot[..mk].iter().enumerate() {
+            if g != 0.0 {
+                let cj = &above[(sk + j) * mr..(sk + j) * mr + sk];
+                for (u, cc) in up.iter_mut().zip(cj) {
+                    *u -= cc * g;
+                }
             }
         }
     }
@@ -679,9 +890,9 @@ mod tests {
                 }
             }
             let cut = crate::RANK_RTOL * 3.0;
-            let ws_of = |f: fn(&Stack, f64, &mut Workspace)| {
+            let ws_of = |f: fn(&Stack, usize, f64, &mut Workspace)| {
                 let mut solver = Solver::new(n, 8, 5);
-                f(&stack, cut, &mut solver.ws);
+                f(&stack, stack.rows(), cut, &mut solver.ws);
                 solver.ws
             };
             let (fixed, generic) = match n {
@@ -964,6 +1175,121 @@ mod tests {
                 if len == 5 {
                     assert_eq!(x, expected, "the whole stack, bit for bit");
                 }
+            }
+        }
+    }
+
+    /// A stack of higher tasks (rows from `row`, `zero_rows` of them zero) with a rest task
+    /// `x = r` below, and `fixed` variables substituted afterwards.
+    fn with_rest(n: usize, dims: &[usize], zero_rows: &[usize], fixed: &[usize]) -> Stack {
+        // The i j term: rows of sin(a i + b j) alone span only two directions.
+        let row = |i: usize, j: usize| ((i * 13 + j * 7 + i * j * 5) as f64 * 0.37).sin();
+        let mut st = Stack::new(n, 24, 6);
+        let mut r0 = 0;
+        for &m in dims {
+            let (mut a, mut b) = st.push_rows(m).unwrap();
+            for r in 0..m {
+                let i = r0 + r;
+                for j in 0..n {
+                    a[(r, j)] = match i {
+                        _ if zero_rows.contains(&i) => 0.0,
+                        // A combination of rows 0 and 2: a dependent row.
+                        4 => 0.5 * row(0, j) - row(2, j),
+                        _ => row(i, j),
+                    };
+                }
+                b[r] = (i as f64 * 0.3).cos();
+            }
+            r0 += m;
+        }
+        let (mut a, mut b) = st.push_rows(n).unwrap();
+        for j in 0..n {
+            a[(j, j)] = 1.0;
+            b[j] = 0.4 - (j as f64 * 1.3).sin();
+        }
+        for &j in fixed {
+            st.fix_variable(j, 0.25).unwrap();
+        }
+        st
+    }
+
+    /// The rest task's closed form (module docs) gives the x, F, ranks and states of the
+    /// generic Gram–Schmidt and elimination of its n rows, and so does a resolve with other
+    /// targets: plain, with substituted variables, with higher tasks of rank 0 (`R_kk = I`) and
+    /// of full rank (the rest task dependent), damped and not, on 7 joints and on 5 (the loops
+    /// of run-time length).
+    #[test]
+    fn a_rest_task_in_closed_form_equals_its_generic_elimination() {
+        let dampings = [
+            Damping::none(),
+            Damping::default(),
+            Damping {
+                sigma_threshold: 0.6,
+                lambda_max: 0.2,
+            },
+            // Damps even the rest's identity pivot (singular values 1).
+            Damping {
+                sigma_threshold: 2.0,
+                lambda_max: 0.3,
+            },
+        ];
+        // n, rows per higher task, zero rows, substituted variables.
+        type Case = (usize, &'static [usize], &'static [usize], &'static [usize]);
+        let cases: [Case; 6] = [
+            (7, &[3, 1, 2], &[], &[]),
+            (7, &[3, 1, 2], &[], &[2, 5]),
+            (7, &[1, 2], &[0, 1, 2], &[]),
+            (7, &[3, 3, 2], &[4], &[]),
+            (7, &[3, 1], &[], &[0, 1, 2, 3, 4, 5]),
+            (5, &[2, 1, 2], &[], &[3]),
+        ];
+        for (n, dims, zero_rows, fixed) in cases {
+            let st = with_rest(n, dims, zero_rows, fixed);
+            let (m, l) = (st.rows(), st.len());
+            let scale = (0..m)
+                .map(|i| (0..n).map(|j| st.a()[(i, j)].powi(2)).sum::<f64>().sqrt())
+                .fold(0.0, f64::max);
+            let cut = crate::RANK_RTOL * scale;
+            let b2: Vec<f64> = (0..m).map(|i| 0.2 - (i as f64 * 1.7).sin()).collect();
+            for damping in dampings {
+                let mut closed = Solver::new(n, 24, 6);
+                closed.solve(SolverKind::Tpm, &st, &damping).unwrap();
+                assert_eq!(closed.ws.rest, Some(m - n), "the closed form was taken");
+                let mut generic = Solver::new(n, 24, 6);
+                generic.solve(SolverKind::Tpm, &st, &damping).unwrap();
+                let sol = &mut generic.sol;
+                sol.states.clear();
+                sol.ranks.clear();
+                sol.sigma_known.clear();
+                solve(&st, &damping, cut, &mut generic.ws, sol, true, false);
+                fill_f(&mut generic.ws, sol);
+                assert_eq!(generic.ws.rest, None);
+                let what = format!(
+                    "n {n}, tasks {dims:?}, zero rows {zero_rows:?}, fixed {fixed:?}, {damping:?}"
+                );
+                let (c, g) = (closed.solution(), generic.solution());
+                assert_eq!(c.ranks(), g.ranks(), "{what}");
+                assert_eq!(c.states(), g.states(), "{what}");
+                let close = |a: &[f64], e: &[f64], tol: f64, name: &str| {
+                    for (i, (a, e)) in a.iter().zip(e).enumerate() {
+                        assert!(
+                            (a - e).abs() <= tol * e.abs().max(1.0),
+                            "{what}: {name}[{i}] {a} against {e}"
+                        );
+                    }
+                };
+                close(c.x().as_slice(), g.x().as_slice(), 1e-12, "x");
+                let (fc, fg) = (c.f().unwrap(), g.f().unwrap());
+                assert_eq!(fc.shape(), (m, m));
+                close(
+                    fc.clone_owned().as_slice(),
+                    fg.clone_owned().as_slice(),
+                    1e-12,
+                    "F",
+                );
+                let xc = closed.resolve(&b2, l).to_vec();
+                let xg = generic.resolve(&b2, l).to_vec();
+                close(&xc, &xg, 1e-12, "resolved x");
             }
         }
     }
