@@ -66,14 +66,15 @@ pub(crate) fn solve(
     closed_rest: bool,
 ) {
     let (n, m) = (stack.n(), stack.rows());
-    ws.rest = if closed_rest {
+    let l = stack.len();
+    ws.rest = if closed_rest && l >= 2 && stack.task_rows(l - 1).len() == n {
         rest_tail(stack, &mut ws.rest_free)
     } else {
         None
     };
     let (tasks, m_h) = match ws.rest {
-        Some(s) => (stack.len() - 1, s),
-        None => (stack.len(), m),
+        Some(s) => (l - 1, s),
+        None => (l, m),
     };
     // The common arm sizes get loops of constant length, which the compiler unrolls.
     sized!(n, [6, 7], qr(stack, m_h, cut, ws));
@@ -123,12 +124,12 @@ pub(crate) fn resolve(
     rows: usize,
     x: &mut [f64],
 ) {
-    match ws.rest {
-        Some(s) if rows > s => {
-            sized!(n, [6, 7], resolve_of(ws, starts, n, b, s, x));
-            add_rest(ws, s, n, &b[s..s + n], x);
-        }
-        _ => sized!(n, [6, 7], resolve_of(ws, starts, n, b, rows, x)),
+    // The higher tasks' rows, then a closed-form rest task's part.
+    let rest = ws.rest.filter(|&s| rows > s);
+    let rows_h = rest.unwrap_or(rows);
+    sized!(n, [6, 7], resolve_of(ws, starts, n, b, rows_h, x));
+    if let Some(s) = rest {
+        add_rest(ws, s, n, &b[s..s + n], x);
     }
 }
 
@@ -369,6 +370,7 @@ fn block_row<const M: usize>(ws: &mut Workspace, s: usize, mk: usize, m: usize, 
 /// docs): below at least one task, n rows, row j `e_j^T` (j free, noted in `free`) or zero,
 /// at least one free, and column j of every higher row zero where row j is (as
 /// [`Stack::fix_variable`] leaves a substituted variable).
+#[inline(never)]
 fn rest_tail(stack: &Stack, free: &mut [bool]) -> Option<usize> {
     let (n, l) = (stack.n(), stack.len());
     if l < 2 || stack.task_rows(l - 1).len() != n {
