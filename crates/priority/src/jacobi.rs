@@ -208,6 +208,14 @@ mod tests {
             3,
             &[2.0, -1.0, 0.5, 0.0, 3.0, 1.0, 0.0, 0.0, 0.1],
         ));
+        // Full rank: the i j terms (`sin(a i + b j)` alone has rank 2).
+        check(DMatrix::from_fn(7, 3, |i, j| {
+            ((i * 3 + j + i * j) as f64 * 0.7).sin()
+        }));
+        check(DMatrix::from_fn(4, 6, |i, j| {
+            ((i + 2 * j + i * j) as f64 * 1.3).cos()
+        }));
+        // Rank 2 of 3 and of 4.
         check(DMatrix::from_fn(7, 3, |i, j| {
             ((i * 3 + j) as f64 * 0.7).sin()
         }));

@@ -115,7 +115,8 @@ mod tests {
     #[test]
     fn the_projection_equals_the_svd_pseudo_inverse_route() {
         let n = 7;
-        let entry = |i: usize, j: usize| ((i * 31 + j * 17) as f64 * 0.37).sin();
+        // The i j term gives rows of full rank (of sin(a i + b j) alone, any three are dependent).
+        let entry = |i: usize, j: usize| ((i * 31 + j * 17 + i * j * 5) as f64 * 0.37).sin();
         let cases: Vec<Vec<Vec<f64>>> = vec![
             (0..3)
                 .map(|i| (0..n).map(|j| entry(i, j)).collect())
@@ -142,11 +143,15 @@ mod tests {
         let v: Vec<f64> = (0..n).map(|j| (j as f64 * 1.3).cos()).collect();
         let mut proj = RowProjection::new(n, 9);
         let mut out = vec![0.0; n];
+        // Full rank (3, 6, and 7 of 9 rows), a combination of two rows, a repeated and a zero row.
+        let mut ranks = [3, 6, 7, 2, 1].into_iter();
         for rows in cases {
             let m = rows.len();
             let flat: Vec<f64> = rows.concat();
             proj.project(&flat, &v, &mut out).unwrap();
             let a = DMatrix::from_row_slice(m, n, &flat);
+            let rank = a.rank(1e-9);
+            assert_eq!(rank, ranks.next().unwrap(), "m = {m}");
             let expected =
                 a.clone().pseudo_inverse(1e-9).unwrap() * &a * DVector::from_column_slice(&v);
             for (o, e) in out.iter().zip(expected.iter()) {

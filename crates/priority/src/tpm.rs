@@ -878,13 +878,14 @@ mod tests {
     fn qr_of_known_n_equals_the_generic_qr_bit_for_bit() {
         for n in [6, 7] {
             let mut stack = Stack::new(n, 8, 5);
-            let row = |i: usize, j: usize| ((i * 13 + j * 7) as f64 * 0.71).sin();
+            let row = |i: usize, j: usize| full_rank_entry(i, j);
             for (k, m) in [3, 1, 1, 2].into_iter().enumerate() {
                 let (mut a, _) = stack.push_rows(m).unwrap();
                 for r in 0..m {
                     for j in 0..n {
                         a[(r, j)] = match (k, r) {
-                            (2, 0) => 0.5 * row(0, j) - 2.0 * row(3, j),
+                            // Stack rows 0 and 3 (generator rows 0 and 4).
+                            (2, 0) => 0.5 * row(0, j) - 2.0 * row(4, j),
                             (3, 1) => row(1, j) + 1e-9 * row(9, j),
                             _ => row(4 * k + r, j),
                         };
@@ -904,11 +905,19 @@ mod tests {
             assert_eq!(fixed.q, generic.q);
             assert_eq!(fixed.g, generic.g);
             assert_eq!(fixed.dependent, generic.dependent);
-            assert!(
-                generic.dependent[4],
-                "row 4 is a combination of rows 0 and 3"
+            // Row 6 is row 1 plus 1e-9 of another: dependent or not by the cut.
+            assert_eq!(
+                generic.dependent[..6],
+                [false, false, false, false, true, false],
+                "n {n}: row 4 is a combination of rows 0 and 3, and the others independent"
             );
         }
+    }
+
+    /// Entries of pseudo-random rows of full rank. (Rows of `sin(a i + b j)` alone span two
+    /// directions: `sin(a i) cos(b j) + cos(a i) sin(b j)`.)
+    fn full_rank_entry(i: usize, j: usize) -> f64 {
+        ((i * 13 + j * 7 + i * j * 5) as f64 * 0.37).sin()
     }
 
     /// A workspace whose G holds the upper triangular `r` (mk x mk) as the pivot of rows
@@ -1117,7 +1126,7 @@ mod tests {
     #[test]
     fn resolve_equals_a_fresh_solve_of_the_stacks_first_tasks() {
         let n = 7;
-        let row = |i: usize, j: usize| ((i * 13 + j * 7) as f64 * 0.71).sin();
+        let row = full_rank_entry;
         let dims = [3, 1, 2, 1, 3];
         let build = |len: usize, b: &dyn Fn(usize) -> f64| {
             let mut st = Stack::new(n, 10, 5);
@@ -1184,8 +1193,7 @@ mod tests {
     /// A stack of higher tasks (rows from `row`, `zero_rows` of them zero) with a rest task
     /// `x = r` below, and `fixed` variables substituted afterwards.
     fn with_rest(n: usize, dims: &[usize], zero_rows: &[usize], fixed: &[usize]) -> Stack {
-        // The i j term: rows of sin(a i + b j) alone span only two directions.
-        let row = |i: usize, j: usize| ((i * 13 + j * 7 + i * j * 5) as f64 * 0.37).sin();
+        let row = full_rank_entry;
         let mut st = Stack::new(n, 24, 6);
         let mut r0 = 0;
         for &m in dims {
