@@ -247,14 +247,17 @@ pub fn scale(a: &DMatrix<f64>) -> f64 {
     a.row_iter().map(|r| r.norm()).fold(0.0, f64::max)
 }
 
-/// Fills a stack in place the way the controller does: clear, then push_rows per task.
+/// Fills a stack in place the way the controller does: clear, then push_rows per task. Its
+/// rows have full rank (the `(7 k + i) j` term: rows of `sin(a r + b j)` alone span two
+/// directions), task 1's first row dependent on task 0's where `dependent`.
 pub fn fill(stack: &mut Stack, dims: &[usize], phase: f64, dependent: bool) {
     stack.clear();
     for (k, &d) in dims.iter().enumerate() {
         let (mut a, mut b) = stack.push_rows(d).unwrap();
         for i in 0..d {
             for j in 0..a.ncols() {
-                a[(i, j)] = ((k * 31 + i * 7 + j) as f64 * 0.37 + phase).sin();
+                a[(i, j)] =
+                    ((k * 31 + i * 7 + j + (k * 7 + i) * j * 3) as f64 * 0.37 + phase).sin();
             }
             b[i] = (k as f64 + i as f64 * 0.5 + phase).cos();
         }
