@@ -86,8 +86,10 @@ impl Solution {
     }
     /// Singular values of task k's pivot block `R_kk` (TPM, Pinv) or of `A_k P_{k-1}` (SS), in
     /// no particular order; the states come from these and the rank tolerance. `None` where
-    /// the solver showed `sigma_min > sigma_threshold` by a Cholesky test instead (damping on,
-    /// task well conditioned: no SVD needed, the state is `Independent`).
+    /// the solver did not compute them: a nonsingular pivot inverted by triangular solves (with
+    /// damping on, shown above `sigma_threshold` by a Cholesky test), a damped inverse formed by
+    /// the normal equations, or a rest task at the bottom solved in closed form (its pivot's
+    /// singular values are 1, rank times, and 0).
     pub fn singular_values(&self, k: usize) -> Option<&[f64]> {
         let known = *self.sigma_known.get(k)?;
         known.then(|| &self.sigma[self.starts[k]..self.starts[k + 1]])
