@@ -53,9 +53,11 @@ macro_rules! sized {
 }
 
 /// [`SolverKind::Tpm`]'s solve of `stack` into `ws` and `sol`; x only where `x_on`, a last rest
-/// task in closed form where `closed_rest` (module docs).
+/// task in closed form where `closed_rest` (module docs), the pivots' own columns of G only
+/// where `own` (else when F is formed).
 ///
 /// [`SolverKind::Tpm`]: crate::SolverKind::Tpm
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn solve(
     stack: &Stack,
     damping: &Damping,
@@ -64,6 +66,7 @@ pub(crate) fn solve(
     sol: &mut Solution,
     x_on: bool,
     closed_rest: bool,
+    own: bool,
 ) {
     let (n, m) = (stack.n(), stack.rows());
     let l = stack.len();
@@ -78,7 +81,8 @@ pub(crate) fn solve(
     };
     // The common arm sizes get loops of constant length, which the compiler unrolls.
     sized!(n, [6, 7], qr(stack, m_h, cut, ws));
-    eliminate(stack, tasks, m_h, damping, cut, ws, sol);
+    eliminate(stack, tasks, m_h, own, damping, cut, ws, sol);
+    ws.pivot_columns_pending = !own;
     if ws.rest.is_some() {
         rest_level(ws, m_h, n, damping, sol);
     }
@@ -94,6 +98,10 @@ pub(crate) fn solve(
 /// F = G^T of the last [`solve`] into `sol.f`, from G in `ws.g` (which only the next solve
 /// overwrites; a closed-form rest task's blocks are written into it first).
 pub(crate) fn fill_f(ws: &mut Workspace, sol: &mut Solution) {
+    if std::mem::take(&mut ws.pivot_columns_pending) {
+        let m_h = ws.rest.unwrap_or(sol.m);
+        pivot_columns(ws, &sol.starts, m_h, sol.m);
+    }
     if let Some(s) = ws.rest {
         rest_blocks(ws, &sol.starts, s, sol.m - s);
     }
@@ -256,11 +264,16 @@ fn qr<const N: usize>(stack: &Stack, m: usize, cut: f64, ws: &mut Workspace) {
 /// rows): for each task k in order, block row k times the damped
 /// pseudo-inverse `P_k` of its pivot `R_kk`, then the blocks above the pivot eliminated with
 /// it. Keeps what `w = E^T b` needs ([`resolve`]): each `G_ik` as it stands before step k, and
-/// each pivot's `P_k` (or `R_kk`, where it is inverted by triangular solves).
+/// each pivot's `P_k` (or `R_kk`, where it is inverted by triangular solves). Without `own`,
+/// only the columns right of each pivot: no later step and no replay reads a pivot's own
+/// columns, which only F needs, and [`fill_f`] forms them from what is kept
+/// ([`pivot_columns`]).
+#[allow(clippy::too_many_arguments)]
 fn eliminate(
     stack: &Stack,
     tasks: usize,
     m: usize,
+    own: bool,
     damping: &Damping,
     cut: f64,
     ws: &mut Workspace,
@@ -293,21 +306,29 @@ fn eliminate(
             ws.pivots[s * mr..s * mr + mk * mk].copy_from_slice(&ws.pk[..mk * mk]);
         }
 
-        // Block row k <- P_k (block row k), columns s..m (the rest is zero).
+        // Block row k <- P_k (block row k), columns s..m, or s + mk..m without `own` (left of
+        // s it is zero).
+        let from = if own { s } else { s + mk };
         match mk {
             1 => {
                 let p = ws.pk[0];
-                for c in s..m {
+                for c in from..m {
                     ws.g[c * mr + s] *= p;
                 }
             }
-            _ => sized!(mk, [2, 3, 6], block_row(ws, s, mk, m, triangular)),
+            _ => {
+                let lo = if triangular { s + mk } else { from };
+                sized!(mk, [2, 3, 6], block_row(ws, s, mk, lo, m, triangular));
+                if triangular && own {
+                    unit_pivot(ws, s, mk);
+                }
+            }
         }
 
         // Rows above: G[0..s, c] -= C G[s..s+mk, c] with C = G[0..s, s..s+mk] as it stood
         // before this step: the copy of G_ik kept above.
         if s > 0 {
-            for c in s..m {
+            for c in from..m {
                 let col = &mut ws.g[c * mr..c * mr + m];
                 let (above, pivot) = col.split_at_mut(s);
                 for j in 0..mk {
@@ -324,15 +345,22 @@ fn eliminate(
     }
 }
 
-/// Block row k (rows `s..s + mk`, columns `s..m` of `ws.g`) times `P_k`: by back substitution
-/// with R_kk where `triangular` (the pivot then becomes I), else by the product with `ws.pk`.
-/// `M` is mk when it is known at compile time, 0 when it is not.
-fn block_row<const M: usize>(ws: &mut Workspace, s: usize, mk: usize, m: usize, triangular: bool) {
+/// Block row k (rows `s..s + mk`) times `P_k`, columns `lo..hi` of `ws.g`: by back
+/// substitution with R_kk where `triangular` (columns right of the pivot; the pivot becomes I,
+/// [`unit_pivot`]), else by the product with `ws.pk`. `M` is mk when it is known at compile
+/// time, 0 when it is not.
+fn block_row<const M: usize>(
+    ws: &mut Workspace,
+    s: usize,
+    mk: usize,
+    lo: usize,
+    hi: usize,
+    triangular: bool,
+) {
     let mk = if M > 0 { M } else { mk };
     let mr = ws.mr;
     if triangular {
-        // Columns right of the pivot: back substitution with R_kk; then the pivot is I.
-        for c in s + mk..m {
+        for c in lo..hi {
             let (left, right) = ws.g.split_at_mut(c * mr);
             let col = &mut right[s..s + mk];
             for j in (0..mk).rev() {
@@ -344,15 +372,10 @@ fn block_row<const M: usize>(ws: &mut Workspace, s: usize, mk: usize, m: usize, 
                 }
             }
         }
-        for c in 0..mk {
-            let col = &mut ws.g[(s + c) * mr + s..(s + c) * mr + s + mk];
-            col.fill(0.0);
-            col[c] = 1.0;
-        }
     } else {
         let pk = &ws.pk[..mk * mk];
         let t = &mut ws.t1[..mk];
-        for c in s..m {
+        for c in lo..hi {
             let col = &mut ws.g[c * mr + s..c * mr + s + mk];
             t.copy_from_slice(col);
             for a in 0..mk {
@@ -361,6 +384,51 @@ fn block_row<const M: usize>(ws: &mut Workspace, s: usize, mk: usize, m: usize, 
                     sum += pk[j * mk + a] * t[j];
                 }
                 col[a] = sum;
+            }
+        }
+    }
+}
+
+/// The pivot block of rows and columns `s..s + mk` of `ws.g` set to I (after its back
+/// substitution).
+fn unit_pivot(ws: &mut Workspace, s: usize, mk: usize) {
+    let mr = ws.mr;
+    for c in 0..mk {
+        let col = &mut ws.g[(s + c) * mr + s..(s + c) * mr + s + mk];
+        col.fill(0.0);
+        col[c] = 1.0;
+    }
+}
+
+/// Each pivot's own columns of G (rows `0..m`) as [`eliminate`]'s step k would have left them,
+/// for the tasks of the first `m_h` rows: `G_kk = P_k R_kk` (I where `R_kk` is inverted by
+/// triangular solves) from `R_kk`, which is still in `ws.g`, then the rows above it less their
+/// kept `G_ik` times it. The same arithmetic in the same order as the step's other columns.
+fn pivot_columns(ws: &mut Workspace, starts: &[usize], m_h: usize, m: usize) {
+    let mr = ws.mr;
+    for k in starts.windows(2).take_while(|r| r[0] < m_h) {
+        let (s, mk) = (k[0], k[1] - k[0]);
+        if ws.triangular[s] {
+            unit_pivot(ws, s, mk);
+        } else if mk == 1 {
+            ws.g[s * mr + s] *= ws.pivots[s * mr];
+        } else {
+            ws.pk[..mk * mk].copy_from_slice(&ws.pivots[s * mr..s * mr + mk * mk]);
+            sized!(mk, [2, 3, 6], block_row(ws, s, mk, s, s + mk, false));
+        }
+        if s > 0 {
+            for c in s..s + mk {
+                let col = &mut ws.g[c * mr..c * mr + m];
+                let (above, pivot) = col.split_at_mut(s);
+                for j in 0..mk {
+                    let gjc = pivot[j];
+                    if gjc != 0.0 {
+                        let cj = &ws.above[(s + j) * mr..(s + j) * mr + s];
+                        for (g, cc) in above.iter_mut().zip(cj) {
+                            *g -= cc * gjc;
+                        }
+                    }
+                }
             }
         }
     }
@@ -1004,8 +1072,9 @@ mod tests {
                     *p = (i as f64 * 0.53 + mk as f64).cos();
                 }
                 let mut generic = ws.clone();
-                sized!(mk, [2, 3, 6], block_row(&mut ws, s, mk, m, triangular));
-                block_row::<0>(&mut generic, s, mk, m, triangular);
+                let lo = if triangular { s + mk } else { s };
+                sized!(mk, [2, 3, 6], block_row(&mut ws, s, mk, lo, m, triangular));
+                block_row::<0>(&mut generic, s, mk, lo, m, triangular);
                 let same =
                     ws.g.iter()
                         .zip(&generic.g)
@@ -1271,7 +1340,7 @@ mod tests {
                 sol.states.clear();
                 sol.ranks.clear();
                 sol.sigma_known.clear();
-                solve(&st, &damping, cut, &mut generic.ws, sol, true, false);
+                solve(&st, &damping, cut, &mut generic.ws, sol, true, false, true);
                 fill_f(&mut generic.ws, sol);
                 assert_eq!(generic.ws.rest, None);
                 let what = format!(
@@ -1300,6 +1369,50 @@ mod tests {
                 let xc = closed.resolve(&b2, l).to_vec();
                 let xg = generic.resolve(&b2, l).to_vec();
                 close(&xc, &xg, 1e-12, "resolved x");
+            }
+        }
+    }
+
+    /// A solver that leaves the pivots' own columns to F (`Solver::with_lazy_pivots`) gives
+    /// the eager elimination's x and, once F is formed, its F bit for bit: pivots of 1, 2, 3
+    /// and 6 rows, damped (normal equations) and inverted by triangular solves, with and
+    /// without a closed-form rest task.
+    #[test]
+    fn pivots_left_to_f_give_the_eager_f_bit_for_bit() {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let dampings = [
+            Damping::none(),
+            Damping::default(),
+            Damping::with_lambda_max(0.3),
+        ];
+        for (n, dims, zero_rows, fixed) in [
+            (7, &[3, 1, 2][..], &[][..], &[][..]),
+            (7, &[6, 1], &[], &[4]),
+            (7, &[2, 3, 1, 1], &[5], &[]),
+        ] {
+            let full = with_rest(n, dims, zero_rows, fixed);
+            let mut no_rest = full.clone();
+            no_rest.truncate(full.len() - 1);
+            for st in [&full, &no_rest] {
+                let (m, l) = (st.rows(), st.len());
+                for damping in dampings {
+                    let mut eager = Solver::new(n, 24, 6);
+                    eager.solve(SolverKind::Tpm, st, &damping).unwrap();
+                    let mut lazy = Solver::new(n, 24, 6).with_f(false).with_lazy_pivots(true);
+                    lazy.solve(SolverKind::Tpm, st, &damping).unwrap();
+                    assert!(lazy.ws.pivot_columns_pending);
+                    let what = format!("tasks {dims:?}, {l} tasks, {damping:?}");
+                    let (xe, xl) = (eager.solution().x(), lazy.solution().x());
+                    assert_eq!(bits(xe.as_slice()), bits(xl.as_slice()), "{what}");
+                    let b: Vec<f64> = (0..m).map(|i| 0.3 - (i as f64 * 0.9).cos()).collect();
+                    let re = eager.resolve(&b, l).to_vec();
+                    let rl = lazy.resolve(&b, l).to_vec();
+                    assert_eq!(bits(&re), bits(&rl), "{what}: resolved");
+                    lazy.finish_f();
+                    let fe = eager.solution().f().unwrap().clone_owned();
+                    let fl = lazy.solution().f().unwrap().clone_owned();
+                    assert_eq!(bits(fe.as_slice()), bits(fl.as_slice()), "{what}: F");
+                }
             }
         }
     }
