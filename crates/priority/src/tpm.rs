@@ -32,6 +32,7 @@
 use crate::jacobi::{damped_coefficients, orthogonalize};
 use crate::solver::{Solution, Workspace, push_state};
 use crate::{Damping, Stack};
+use std::ops::Range;
 
 /// Fraction of a column's norm below which Gram–Schmidt orthogonalizes a second time
 /// ("twice is enough", with Rutishauser's factor 10: a pass that cancels less than that
@@ -325,20 +326,28 @@ fn eliminate(
             }
         }
 
-        // Rows above: G[0..s, c] -= C G[s..s+mk, c] with C = G[0..s, s..s+mk] as it stood
-        // before this step: the copy of G_ik kept above.
-        if s > 0 {
-            for c in from..m {
-                let col = &mut ws.g[c * mr..c * mr + m];
-                let (above, pivot) = col.split_at_mut(s);
-                for j in 0..mk {
-                    let gjc = pivot[j];
-                    if gjc != 0.0 {
-                        let cj = &ws.above[(s + j) * mr..(s + j) * mr + s];
-                        for (g, cc) in above.iter_mut().zip(cj) {
-                            *g -= cc * gjc;
-                        }
-                    }
+        rows_above_less(ws, s, mk, from..m, m);
+    }
+}
+
+/// Step k's elimination of the rows above its pivot (rows `s..s + mk`) in columns `cols` of
+/// `ws.g` (m rows): `G[0..s, c] -= C G[s..s+mk, c]`, with `C = G[0..s, s..s+mk]` as it stood
+/// before the step, the copy of `G_ik` kept in `ws.above`.
+#[inline(always)]
+fn rows_above_less(ws: &mut Workspace, s: usize, mk: usize, cols: Range<usize>, m: usize) {
+    if s == 0 {
+        return;
+    }
+    let mr = ws.mr;
+    for c in cols {
+        let col = &mut ws.g[c * mr..c * mr + m];
+        let (above, pivot) = col.split_at_mut(s);
+        for j in 0..mk {
+            let gjc = pivot[j];
+            if gjc != 0.0 {
+                let cj = &ws.above[(s + j) * mr..(s + j) * mr + s];
+                for (g, cc) in above.iter_mut().zip(cj) {
+                    *g -= cc * gjc;
                 }
             }
         }
@@ -403,7 +412,8 @@ fn unit_pivot(ws: &mut Workspace, s: usize, mk: usize) {
 /// Each pivot's own columns of G (rows `0..m`) as [`eliminate`]'s step k would have left them,
 /// for the tasks of the first `m_h` rows: `G_kk = P_k R_kk` (I where `R_kk` is inverted by
 /// triangular solves) from `R_kk`, which is still in `ws.g`, then the rows above it less their
-/// kept `G_ik` times it. The same arithmetic in the same order as the step's other columns.
+/// kept `G_ik` times it ([`rows_above_less`]). The same arithmetic in the same order as the
+/// step's other columns.
 fn pivot_columns(ws: &mut Workspace, starts: &[usize], m_h: usize, m: usize) {
     let mr = ws.mr;
     for k in starts.windows(2).take_while(|r| r[0] < m_h) {
@@ -416,21 +426,7 @@ fn pivot_columns(ws: &mut Workspace, starts: &[usize], m_h: usize, m: usize) {
             ws.pk[..mk * mk].copy_from_slice(&ws.pivots[s * mr..s * mr + mk * mk]);
             sized!(mk, [2, 3, 6], block_row(ws, s, mk, s, s + mk, false));
         }
-        if s > 0 {
-            for c in s..s + mk {
-                let col = &mut ws.g[c * mr..c * mr + m];
-                let (above, pivot) = col.split_at_mut(s);
-                for j in 0..mk {
-                    let gjc = pivot[j];
-                    if gjc != 0.0 {
-                        let cj = &ws.above[(s + j) * mr..(s + j) * mr + s];
-                        for (g, cc) in above.iter_mut().zip(cj) {
-                            *g -= cc * gjc;
-                        }
-                    }
-                }
-            }
-        }
+        rows_above_less(ws, s, mk, s..s + mk, m);
     }
 }
 
