@@ -890,13 +890,13 @@ impl Held {
     /// factorizations are only replayed with their own targets).
     fn new(n: usize, max_rows: usize, max_tasks: usize, with_x: bool) -> Self {
         Self {
-            // The levels' factorizations seldom give the final F: their pivots' own columns
-            // wait for it.
+            // The levels' factorizations seldom give the final F: their elimination waits
+            // for it.
             solver: Solver::new(n, max_rows + n, max_tasks + 1)
                 .with_residuals(false)
                 .with_f(false)
                 .with_x(with_x)
-                .with_lazy_pivots(!with_x),
+                .with_deferred_elimination(!with_x),
             len: 0,
             fixed: vec![false; n],
             dropped: vec![false; max_tasks + 1],

@@ -142,8 +142,8 @@ pub(crate) struct Workspace {
     pub rest: Option<usize>,
     pub rest_free: Vec<bool>,
     pub rest_c: f64,
-    /// TPM: the last solve left the pivots' own columns of G to F ([`Solver::with_lazy_pivots`]).
-    pub pivot_columns_pending: bool,
+    /// TPM: `g` holds the elimination's G (else R: [`Solver::with_deferred_elimination`]).
+    pub eliminated: bool,
 }
 
 /// A workspace for solving stacks on `n` joints with up to `max_rows` rows in `max_tasks`
@@ -159,8 +159,8 @@ pub struct Solver {
     x_on: bool,
     /// A TPM solve whose F is not formed yet ([`Solver::with_f`]).
     f_pending: bool,
-    /// [`Solver::with_lazy_pivots`].
-    lazy_pivots: bool,
+    /// [`Solver::with_deferred_elimination`].
+    deferred: bool,
     pub(crate) ws: Workspace,
     pub(crate) sol: Solution,
 }
@@ -197,7 +197,7 @@ impl Solver {
             rest: None,
             rest_free: vec![false; n],
             rest_c: 0.0,
-            pivot_columns_pending: false,
+            eliminated: false,
         };
         let sol = Solution {
             kind: SolverKind::Tpm,
@@ -221,7 +221,7 @@ impl Solver {
             f_on: true,
             x_on: true,
             f_pending: false,
-            lazy_pivots: false,
+            deferred: false,
             ws,
             sol,
         }
@@ -256,11 +256,12 @@ impl Solver {
         self
     }
 
-    /// Whether a [`SolverKind::Tpm`] solve leaves the pivots' own columns of its elimination,
-    /// which only F reads, to [`Solver::finish_f`] (default false): for a solver whose F is
-    /// rarely asked for ([`Solver::with_f`]`(false)`). The same F and x bit for bit.
-    pub(crate) fn with_lazy_pivots(mut self, on: bool) -> Solver {
-        self.lazy_pivots = on;
+    /// Whether a [`SolverKind::Tpm`] solve leaves its Gauss–Jordan elimination, which only F
+    /// needs, to [`Solver::finish_f`] (default false): for a solver whose F is rarely asked for
+    /// ([`Solver::with_f`]`(false)`). x and [`Solver::resolve`] are then by forward substitution
+    /// on R, the same up to rounding; F, once formed, the same bit for bit.
+    pub(crate) fn with_deferred_elimination(mut self, on: bool) -> Solver {
+        self.deferred = on;
         self
     }
 
@@ -299,15 +300,24 @@ impl Solver {
         sol.sigma_known.clear();
         match kind {
             SolverKind::Tpm => {
-                let own = !self.lazy_pivots;
-                crate::tpm::solve(stack, damping, cut, &mut self.ws, sol, self.x_on, true, own)
+                let deferred = self.deferred;
+                crate::tpm::solve(
+                    stack,
+                    damping,
+                    cut,
+                    &mut self.ws,
+                    sol,
+                    self.x_on,
+                    true,
+                    deferred,
+                )
             }
             SolverKind::SicilianoSlotine => {
                 crate::ss::solve(stack, damping, cut, &mut self.ws, sol)
             }
             SolverKind::Pinv => {
                 // Its own x and F from the generic factorization (it overwrites Q).
-                crate::tpm::solve(stack, damping, cut, &mut self.ws, sol, true, false, true);
+                crate::tpm::solve(stack, damping, cut, &mut self.ws, sol, true, false, false);
                 crate::ss::solve_pinv(stack, damping, cut, &mut self.ws, sol);
             }
         }

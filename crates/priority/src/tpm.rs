@@ -54,8 +54,8 @@ macro_rules! sized {
 }
 
 /// [`SolverKind::Tpm`]'s solve of `stack` into `ws` and `sol`; x only where `x_on`, a last rest
-/// task in closed form where `closed_rest` (module docs), the pivots' own columns of G only
-/// where `own` (else when F is formed).
+/// task in closed form where `closed_rest` (module docs), the elimination left to F where
+/// `deferred` (x and [`resolve`] then by forward substitution on R).
 ///
 /// [`SolverKind::Tpm`]: crate::SolverKind::Tpm
 #[allow(clippy::too_many_arguments)]
@@ -67,7 +67,7 @@ pub(crate) fn solve(
     sol: &mut Solution,
     x_on: bool,
     closed_rest: bool,
-    own: bool,
+    deferred: bool,
 ) {
     let (n, m) = (stack.n(), stack.rows());
     let l = stack.len();
@@ -82,8 +82,11 @@ pub(crate) fn solve(
     };
     // The common arm sizes get loops of constant length, which the compiler unrolls.
     sized!(n, [6, 7], qr(stack, m_h, cut, ws));
-    eliminate(stack, tasks, m_h, own, damping, cut, ws, sol);
-    ws.pivot_columns_pending = !own;
+    pivots(stack, tasks, damping, cut, ws, sol);
+    ws.eliminated = !deferred;
+    if !deferred {
+        eliminate(ws, &sol.starts, m_h);
+    }
     if ws.rest.is_some() {
         rest_level(ws, m_h, n, damping, sol);
     }
@@ -97,11 +100,11 @@ pub(crate) fn solve(
 }
 
 /// F = G^T of the last [`solve`] into `sol.f`, from G in `ws.g` (which only the next solve
-/// overwrites; a closed-form rest task's blocks are written into it first).
+/// overwrites; a deferred elimination is run first, and a closed-form rest task's blocks are
+/// written into it).
 pub(crate) fn fill_f(ws: &mut Workspace, sol: &mut Solution) {
-    if std::mem::take(&mut ws.pivot_columns_pending) {
-        let m_h = ws.rest.unwrap_or(sol.m);
-        pivot_columns(ws, &sol.starts, m_h, sol.m);
+    if !std::mem::replace(&mut ws.eliminated, true) {
+        eliminate(ws, &sol.starts, ws.rest.unwrap_or(sol.m));
     }
     if let Some(s) = ws.rest {
         rest_blocks(ws, &sol.starts, s, sol.m - s);
@@ -122,9 +125,12 @@ pub(crate) fn fill_f(ws: &mut Workspace, sol: &mut Solution) {
 
 /// `x` of the last factorization for the right-hand side `b` of its first `rows` rows (a
 /// whole number of tasks): `w = E^T b`, `w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i)`, from the
-/// blocks [`eliminate`] kept, then `x = Q w`. [`solve`] calls it with the stack's own b. The
-/// Gram–Schmidt and the elimination of a stack's first tasks do not depend on the later ones,
-/// so with fewer rows this is the solution of those tasks alone with targets `b`.
+/// blocks [`eliminate`] kept, then `x = Q w`. Before the elimination (deferred) the same `w` by
+/// forward substitution on R, `w_k = P_k^T (b_k - sum_{i<k} R_ik^T w_i)`: with `E^(k)` the
+/// first k steps, `G_ik = (E^(k) R)_ik` before step k and `(E^(k)T b)_i = w_i` for `i < k`.
+/// [`solve`] calls it with the stack's own b. The Gram–Schmidt and the elimination of a
+/// stack's first tasks do not depend on the later ones, so with fewer rows this is the
+/// solution of those tasks alone with targets `b`.
 pub(crate) fn resolve(
     ws: &mut Workspace,
     starts: &[usize],
@@ -155,9 +161,16 @@ fn resolve_of<const N: usize>(
     let mr = ws.mr;
     for k in starts.windows(2).take_while(|r| r[0] < rows) {
         let (s, mk) = (k[0], k[1] - k[0]);
-        for j in 0..mk {
-            let col = &ws.above[(s + j) * mr..(s + j) * mr + s];
-            ws.t1[j] = b[s + j] - dot(col, &b[..s]);
+        if ws.eliminated {
+            for j in 0..mk {
+                let col = &ws.above[(s + j) * mr..(s + j) * mr + s];
+                ws.t1[j] = b[s + j] - dot(col, &b[..s]);
+            }
+        } else {
+            for j in 0..mk {
+                let col = &ws.g[(s + j) * mr..(s + j) * mr + s];
+                ws.t1[j] = b[s + j] - dot(col, &ws.w[..s]);
+            }
         }
         if ws.triangular[s] {
             for a in 0..mk {
@@ -261,20 +274,12 @@ fn qr<const N: usize>(stack: &Stack, m: usize, cut: f64, ws: &mut Workspace) {
     // no later column projects on a dependent q_i.
 }
 
-/// Block Gauss–Jordan on R (§1.3), in place in `ws.g`, of the first `tasks` tasks (their `m`
-/// rows): for each task k in order, block row k times the damped
-/// pseudo-inverse `P_k` of its pivot `R_kk`, then the blocks above the pivot eliminated with
-/// it. Keeps what `w = E^T b` needs ([`resolve`]): each `G_ik` as it stands before step k, and
-/// each pivot's `P_k` (or `R_kk`, where it is inverted by triangular solves). Without `own`,
-/// only the columns right of each pivot: no later step and no replay reads a pivot's own
-/// columns, which only F needs, and [`fill_f`] forms them from what is kept
-/// ([`pivot_columns`]).
-#[allow(clippy::too_many_arguments)]
-fn eliminate(
+/// Each task's pivot (the first `tasks`): its damped pseudo-inverse `P_k` of `R_kk` (no
+/// elimination step changes block row k before step k) kept for [`eliminate`] and [`resolve`]
+/// (or `R_kk` itself where it is inverted by triangular solves), and its state.
+fn pivots(
     stack: &Stack,
     tasks: usize,
-    m: usize,
-    own: bool,
     damping: &Damping,
     cut: f64,
     ws: &mut Workspace,
@@ -286,14 +291,6 @@ fn eliminate(
         let (s, mk) = (rows.start, rows.len());
         let (rank, known, by_pk) = pivot_pinv(ws, s, mk, damping, cut, &mut sol.sigma);
         push_state(sol, rank, mk, known);
-
-        // G_ik and P_k kept: `resolve` forms w_k = P_k^T (b_k - sum_{i<k} G_ik^T b_i).
-        if s > 0 {
-            for j in 0..mk {
-                let col = (s + j) * mr..(s + j) * mr + s;
-                ws.above[col.clone()].copy_from_slice(&ws.g[col]);
-            }
-        }
         let triangular = mk > 1 && !by_pk;
         ws.triangular[s] = triangular;
         if triangular {
@@ -306,27 +303,41 @@ fn eliminate(
         } else {
             ws.pivots[s * mr..s * mr + mk * mk].copy_from_slice(&ws.pk[..mk * mk]);
         }
+    }
+}
 
-        // Block row k <- P_k (block row k), columns s..m, or s + mk..m without `own` (left of
-        // s it is zero).
-        let from = if own { s } else { s + mk };
+/// Block Gauss–Jordan on R (§1.3), in place in `ws.g`, of the tasks of the first `m` rows,
+/// with the pivots of [`pivots`]: for each task k in order, block row k times `P_k`, then the
+/// blocks above the pivot eliminated with it. Keeps each `G_ik` as it stands before step k
+/// (for [`resolve`] and a closed-form rest task's blocks).
+fn eliminate(ws: &mut Workspace, starts: &[usize], m: usize) {
+    let mr = ws.mr;
+    for k in starts.windows(2).take_while(|r| r[0] < m) {
+        let (s, mk) = (k[0], k[1] - k[0]);
+        if s > 0 {
+            for j in 0..mk {
+                let col = (s + j) * mr..(s + j) * mr + s;
+                ws.above[col.clone()].copy_from_slice(&ws.g[col]);
+            }
+        }
+        // Block row k <- P_k (block row k), columns s..m (left of s it is zero).
+        let triangular = ws.triangular[s];
         match mk {
             1 => {
-                let p = ws.pk[0];
-                for c in from..m {
+                let p = ws.pivots[s * mr];
+                for c in s..m {
                     ws.g[c * mr + s] *= p;
                 }
             }
             _ => {
-                let lo = if triangular { s + mk } else { from };
+                let lo = if triangular { s + mk } else { s };
                 sized!(mk, [2, 3, 6], block_row(ws, s, mk, lo, m, triangular));
-                if triangular && own {
+                if triangular {
                     unit_pivot(ws, s, mk);
                 }
             }
         }
-
-        rows_above_less(ws, s, mk, from..m, m);
+        rows_above_less(ws, s, mk, s..m, m);
     }
 }
 
@@ -356,7 +367,7 @@ fn rows_above_less(ws: &mut Workspace, s: usize, mk: usize, cols: Range<usize>, 
 
 /// Block row k (rows `s..s + mk`) times `P_k`, columns `lo..hi` of `ws.g`: by back
 /// substitution with R_kk where `triangular` (columns right of the pivot; the pivot becomes I,
-/// [`unit_pivot`]), else by the product with `ws.pk`. `M` is mk when it is known at compile
+/// [`unit_pivot`]), else by the product with `P_k` as [`pivots`] keeps it. `M` is mk when it is known at compile
 /// time, 0 when it is not.
 fn block_row<const M: usize>(
     ws: &mut Workspace,
@@ -382,7 +393,7 @@ fn block_row<const M: usize>(
             }
         }
     } else {
-        let pk = &ws.pk[..mk * mk];
+        let pk = &ws.pivots[s * mr..s * mr + mk * mk];
         let t = &mut ws.t1[..mk];
         for c in lo..hi {
             let col = &mut ws.g[c * mr + s..c * mr + s + mk];
@@ -406,27 +417,6 @@ fn unit_pivot(ws: &mut Workspace, s: usize, mk: usize) {
         let col = &mut ws.g[(s + c) * mr + s..(s + c) * mr + s + mk];
         col.fill(0.0);
         col[c] = 1.0;
-    }
-}
-
-/// Each pivot's own columns of G (rows `0..m`) as [`eliminate`]'s step k would have left them,
-/// for the tasks of the first `m_h` rows: `G_kk = P_k R_kk` (I where `R_kk` is inverted by
-/// triangular solves) from `R_kk`, which is still in `ws.g`, then the rows above it less their
-/// kept `G_ik` times it ([`rows_above_less`]). The same arithmetic in the same order as the
-/// step's other columns.
-fn pivot_columns(ws: &mut Workspace, starts: &[usize], m_h: usize, m: usize) {
-    let mr = ws.mr;
-    for k in starts.windows(2).take_while(|r| r[0] < m_h) {
-        let (s, mk) = (k[0], k[1] - k[0]);
-        if ws.triangular[s] {
-            unit_pivot(ws, s, mk);
-        } else if mk == 1 {
-            ws.g[s * mr + s] *= ws.pivots[s * mr];
-        } else {
-            ws.pk[..mk * mk].copy_from_slice(&ws.pivots[s * mr..s * mr + mk * mk]);
-            sized!(mk, [2, 3, 6], block_row(ws, s, mk, s, s + mk, false));
-        }
-        rows_above_less(ws, s, mk, s..s + mk, m);
     }
 }
 
@@ -1064,7 +1054,7 @@ mod tests {
                             + if r == c { 2.0 } else { 0.0 };
                     }
                 }
-                for (i, p) in ws.pk[..mk * mk].iter_mut().enumerate() {
+                for (i, p) in ws.pivots[s * mr..s * mr + mk * mk].iter_mut().enumerate() {
                     *p = (i as f64 * 0.53 + mk as f64).cos();
                 }
                 let mut generic = ws.clone();
@@ -1369,22 +1359,36 @@ mod tests {
         }
     }
 
-    /// A solver that leaves the pivots' own columns to F (`Solver::with_lazy_pivots`) gives
-    /// the eager elimination's x and, once F is formed, its F bit for bit: pivots of 1, 2, 3
-    /// and 6 rows, damped (normal equations) and inverted by triangular solves, with and
-    /// without a closed-form rest task.
+    /// The largest `|a_i - e_i| / max(|e_i|, 1)`, asserted at most `tol`.
+    fn close(a: &[f64], e: &[f64], tol: f64, what: &str) -> f64 {
+        let gap = a
+            .iter()
+            .zip(e)
+            .map(|(a, e)| (a - e).abs() / e.abs().max(1.0))
+            .fold(0.0, f64::max);
+        assert!(gap <= tol, "{what}: {a:?} against {e:?}");
+        gap
+    }
+
+    /// A solver that defers its elimination to F (`Solver::with_deferred_elimination`) gives
+    /// the eager elimination's F bit for bit once F is formed, and its x and resolved x by
+    /// forward substitution on R equal to rounding (two routes to `w = E^T b`): pivots of 1, 2,
+    /// 3 and 6 rows, damped (normal equations), at lambda_max with dependent rows, inverted by
+    /// triangular solves, with and without a closed-form rest task and substituted variables.
     #[test]
-    fn pivots_left_to_f_give_the_eager_f_bit_for_bit() {
+    fn a_deferred_elimination_gives_the_eager_f_bit_for_bit_and_x_to_rounding() {
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         let dampings = [
             Damping::none(),
             Damping::default(),
             Damping::with_lambda_max(0.3),
         ];
+        let mut worst: f64 = 0.0;
         for (n, dims, zero_rows, fixed) in [
             (7, &[3, 1, 2][..], &[][..], &[][..]),
             (7, &[6, 1], &[], &[4]),
             (7, &[2, 3, 1, 1], &[5], &[]),
+            (6, &[3, 3, 2], &[], &[1]),
         ] {
             let full = with_rest(n, dims, zero_rows, fixed);
             let mut no_rest = full.clone();
@@ -1392,24 +1396,36 @@ mod tests {
             for st in [&full, &no_rest] {
                 let (m, l) = (st.rows(), st.len());
                 for damping in dampings {
+                    let what = format!("n {n}, tasks {dims:?}, {l} tasks, {damping:?}");
                     let mut eager = Solver::new(n, 24, 6);
                     eager.solve(SolverKind::Tpm, st, &damping).unwrap();
-                    let mut lazy = Solver::new(n, 24, 6).with_f(false).with_lazy_pivots(true);
-                    lazy.solve(SolverKind::Tpm, st, &damping).unwrap();
-                    assert!(lazy.ws.pivot_columns_pending);
-                    let what = format!("tasks {dims:?}, {l} tasks, {damping:?}");
-                    let (xe, xl) = (eager.solution().x(), lazy.solution().x());
-                    assert_eq!(bits(xe.as_slice()), bits(xl.as_slice()), "{what}");
+                    let mut deferred = Solver::new(n, 24, 6)
+                        .with_f(false)
+                        .with_deferred_elimination(true);
+                    deferred.solve(SolverKind::Tpm, st, &damping).unwrap();
+                    assert!(!deferred.ws.eliminated, "{what}");
+                    assert_eq!(eager.solution().ranks(), deferred.solution().ranks());
+                    let (xe, xd) = (eager.solution().x(), deferred.solution().x());
+                    worst = worst.max(close(xe.as_slice(), xd.as_slice(), 1e-12, &what));
                     let b: Vec<f64> = (0..m).map(|i| 0.3 - (i as f64 * 0.9).cos()).collect();
-                    let re = eager.resolve(&b, l).to_vec();
-                    let rl = lazy.resolve(&b, l).to_vec();
-                    assert_eq!(bits(&re), bits(&rl), "{what}: resolved");
-                    lazy.finish_f();
+                    for tasks in 1..=l {
+                        let re = eager.resolve(&b, tasks).to_vec();
+                        let rd = deferred.resolve(&b, tasks).to_vec();
+                        let what = format!("{what}: resolved, {tasks} tasks");
+                        worst = worst.max(close(&re, &rd, 1e-12, &what));
+                    }
+                    deferred.finish_f();
                     let fe = eager.solution().f().unwrap().clone_owned();
-                    let fl = lazy.solution().f().unwrap().clone_owned();
-                    assert_eq!(bits(fe.as_slice()), bits(fl.as_slice()), "{what}: F");
+                    let fd = deferred.solution().f().unwrap().clone_owned();
+                    assert_eq!(bits(fe.as_slice()), bits(fd.as_slice()), "{what}: F");
+                    // Formed, the elimination is the eager one's: so are its replays.
+                    let re = eager.resolve(&b, l).to_vec();
+                    let rd = deferred.resolve(&b, l).to_vec();
+                    assert_eq!(bits(&re), bits(&rd), "{what}: resolved after F");
                 }
             }
         }
+        // The two routes differ (the test compares two computations, not one twice).
+        assert!(worst > 0.0);
     }
 }
