@@ -218,6 +218,18 @@ fn bad_limits_section() {
         Some(line_of(&s, "[limits]")),
         "limits.acceleration[1] = -1: expected a positive number",
     );
+    // Without an acceleration limit a jerk-limited joint can overrun its position limits
+    // (measured: up to 1.6 rad on scenes/ellipse.toml, on-danger): refused.
+    let s = base.replace(
+        "acceleration = [10, 10, 10, 10, 15, 15, 15]",
+        "jerk = [5000, 5000, 5000, 5000, 7500, 7500, 7500]",
+    );
+    assert_bad(
+        "limits_jerk_alone",
+        &s,
+        Some(line_of(&s, "[limits]")),
+        "`limits.jerk`: joint `joint_1` has a jerk limit but no acceleration limit",
+    );
     let s = base.replace("acceleration =", "jerks =");
     assert_bad(
         "limits_key",

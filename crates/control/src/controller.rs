@@ -441,6 +441,7 @@ impl Controller {
     ) -> Result<Self, ControlError> {
         validate(&config)?;
         let limits = joint_limits(&chain, &config.limits)?;
+        crate::joint_limits::brakeable(&chain, &limits)?;
         let n = chain.dof();
         let mut rows = Vec::with_capacity(tasks.len());
         let mut point_of = Vec::with_capacity(tasks.len());

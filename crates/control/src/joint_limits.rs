@@ -148,6 +148,29 @@ pub fn joint_limits(chain: &Chain, spec: &LimitsSpec) -> Result<Vec<LimitValues>
     Ok(out)
 }
 
+/// The limits a controller can keep (else `BadLimits` at `limits.jerk`): a joint with a jerk
+/// limit has an acceleration limit. The position bound brakes at the acceleration limit
+/// ([`MotionLimits`]); with a jerk limit alone the band lets the acceleration grow without
+/// bound, and a joint heading for its position limit cannot ramp it down in time, so the band
+/// wins over the position bound and the command overruns the limit.
+pub fn brakeable(chain: &Chain, limits: &[LimitValues]) -> Result<(), ControlError> {
+    match limits
+        .iter()
+        .position(|l| l.jerk.is_finite() && !l.acceleration.is_finite())
+    {
+        None => Ok(()),
+        Some(j) => Err(ControlError::BadLimits {
+            key: "limits.jerk".into(),
+            message: format!(
+                "joint `{}` has a jerk limit but no acceleration limit: the position limits \
+                 brake at the acceleration limit, so without one the joint can overrun them; \
+                 give `limits.acceleration` as well",
+                chain.joints()[j].name
+            ),
+        }),
+    }
+}
+
 /// The acceleration and jerk limits as a box around the previous command, and what they
 /// require of the position and velocity boxes; applied after [`PositionLimits`] and
 /// [`VelocityLimits`] (crate::limits). With `h` the control period, `u_{t-1}` and `a_{t-1}` the
@@ -457,6 +480,37 @@ impl StreamCheck {
 mod tests {
     use super::*;
     use crate::limits::{PositionLimits, VelocityLimits};
+
+    /// A jerk limit on a joint without an acceleration limit is refused at `limits.jerk`,
+    /// naming the joint; with both, or with an acceleration limit alone, the limits stand.
+    #[test]
+    fn a_jerk_limit_without_an_acceleration_limit_is_refused() {
+        let chain = fixtures::lwr4();
+        let both = joint_limits(
+            &chain,
+            &LimitsSpec {
+                acceleration: Some(LWR4_ACCELERATION.to_vec()),
+                jerk: Some(LWR4_JERK.to_vec()),
+            },
+        )
+        .unwrap();
+        assert!(brakeable(&chain, &both).is_ok());
+        assert!(brakeable(&chain, &joint_limits(&chain, &LimitsSpec::lwr4()).unwrap()).is_ok());
+        let mut one = both.clone();
+        one[4].acceleration = f64::INFINITY;
+        match brakeable(&chain, &one) {
+            Err(ControlError::BadLimits { key, message }) => {
+                assert_eq!(key, "limits.jerk");
+                assert!(message.contains("joint `joint_5`"), "{message}");
+            }
+            other => panic!("expected BadLimits, got {other:?}"),
+        }
+        let jerk_only = LimitsSpec {
+            acceleration: None,
+            jerk: Some(LWR4_JERK.to_vec()),
+        };
+        assert!(brakeable(&chain, &joint_limits(&chain, &jerk_only).unwrap()).is_err());
+    }
 
     const H: f64 = 0.001;
 
