@@ -12,7 +12,9 @@
 //! The product `A^# F b`: the Gauss–Jordan steps are row operations, `G = E R`, so
 //! `F b = R^T E^T b` lies in the range of `R^T`, and `A^# F b = Q (R^T)^# R^T E^T b = Q E^T b`
 //! (`(R^T)^# R^T` projects onto the coordinates of the nonzero rows of R, where Q's columns are
-//! zero anyway). `E^T b` is accumulated during the elimination; the literal `A^# F b` with a
+//! zero anyway). `E^T b` is formed from the blocks the elimination keeps, or, where the
+//! elimination is left to F (the bounded solve's level factorizations, whose F is seldom
+//! asked for), by forward substitution on R ([`resolve`]); the literal `A^# F b` with a
 //! Moore–Penrose `A^#` is the cross-check in tests/literal_formula.rs. This route never divides
 //! by a small diagonal of R, so it keeps the damping's bound.
 //!
@@ -367,8 +369,8 @@ fn rows_above_less(ws: &mut Workspace, s: usize, mk: usize, cols: Range<usize>, 
 
 /// Block row k (rows `s..s + mk`) times `P_k`, columns `lo..hi` of `ws.g`: by back
 /// substitution with R_kk where `triangular` (columns right of the pivot; the pivot becomes I,
-/// [`unit_pivot`]), else by the product with `P_k` as [`pivots`] keeps it. `M` is mk when it is known at compile
-/// time, 0 when it is not.
+/// [`unit_pivot`]), else by the product with `P_k` as [`pivots`] keeps it. `M` is mk when it
+/// is known at compile time, 0 when it is not.
 fn block_row<const M: usize>(
     ws: &mut Workspace,
     s: usize,
