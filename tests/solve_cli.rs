@@ -235,6 +235,19 @@ fn bad_files_and_arguments_exit_2_with_the_place_of_the_fault() {
         &["overflow.json", "task 0 (\"big\")", "row 0"],
     );
 
+    // Finite rows and targets whose exact solution overflows (a target of 1e308 against a row
+    // of 5e-4): an error, not `inf` (which `--json` would print as null).
+    let overflowing = scratch(
+        "overflowing.json",
+        r#"{"n": 2, "tasks": [{"A": [[10, 1]], "b": [5]}, {"A": [[0, 5e-4]], "b": [-1e308]}]}"#,
+    );
+    for solver in ["tpm", "ss", "pinv"] {
+        assert_input_error(
+            &[&overflowing, "--damping", "0", "--solver", solver],
+            &["overflowing.json", "x[0] of the solution is not finite"],
+        );
+    }
+
     let good = rank_one_file("rank_one_args.json");
     for bad in ["x", "-1", "0.1,0.2,0.3", "inf", "0.1,"] {
         assert_input_error(&[&good, "--damping", bad], &["--damping"]);

@@ -116,6 +116,13 @@ pub enum PriorityError {
         /// Its upper bound.
         hi: f64,
     },
+    /// The solution overflowed: finite rows and targets whose x is not finite (targets of the
+    /// order of the largest double against small rows).
+    #[error("x[{index}] of the solution is not finite: the targets are too large for their rows")]
+    NonFiniteSolution {
+        /// The first variable that is not finite.
+        index: usize,
+    },
     /// Damping parameters that are negative or not finite.
     #[error(
         "damping: sigma_threshold = {sigma_threshold} and lambda_max = {lambda_max} must be finite and >= 0"

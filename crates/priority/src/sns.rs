@@ -339,6 +339,7 @@ impl SnsSolver {
         let result = self.solve_full(kind, stack, &mut full, damping, lo, hi, from);
         self.full = Some(full);
         result?;
+        crate::solver::finite_solution(&self.sol.x)?;
         // F only for the solve that describes the command.
         if self.f_on {
             self.held[self.last].solver.finish_f();
@@ -939,7 +940,7 @@ fn inside(x: &[f64], lo: &[f64], hi: &[f64]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::dmatrix;
+    use nalgebra::{DMatrix, dmatrix};
 
     const INF: f64 = f64::INFINITY;
 
@@ -1088,6 +1089,58 @@ mod tests {
         st.push(dmatrix![1.0, 1.0].as_view(), &[-3.0]).unwrap();
         let r = solve(&st, &[0.2, 0.1], &[0.4, 0.3]);
         assert!(inside(r.x(), &[0.2, 0.1], &[0.4, 0.3]), "{:?}", r.x());
+    }
+
+    /// Finite rows and targets whose solution overflows (found by the `stack_json` fuzz target:
+    /// a bounded solve returned NaN, outside its box): the unbounded solve is an error with each
+    /// solver, and the bounded solve either meets its box or is that error (it is on at least one
+    /// of the cases); the same rows with a target of 1e300 solve.
+    #[test]
+    fn a_solution_that_overflows_is_an_error() {
+        let stack_with = |b1: f64| {
+            let mut st = Stack::new(2, 2, 2);
+            st.push(
+                DMatrix::from_row_slice(1, 2, &[10.0, 1.0]).as_view(),
+                &[5.0],
+            )
+            .unwrap();
+            st.push(
+                DMatrix::from_row_slice(1, 2, &[-0.0, 5e-4]).as_view(),
+                &[b1],
+            )
+            .unwrap();
+            st
+        };
+        let overflowing = stack_with(-1e308);
+        let mut errors = 0;
+        for kind in [SolverKind::Tpm, SolverKind::SicilianoSlotine] {
+            let mut solver = Solver::new(2, 2, 2);
+            let unbounded = solver.solve(kind, &overflowing, &Damping::none());
+            assert_eq!(
+                unbounded.err(),
+                Some(PriorityError::NonFiniteSolution { index: 0 }),
+                "{kind:?}"
+            );
+            for (lo, hi) in [(-1.0, 1.0), (-0.05, 0.1)] {
+                let (lo, hi) = ([lo; 2], [hi; 2]);
+                let mut sns = SnsSolver::new(2, 2, 2);
+                match sns.solve(kind, &overflowing, &Damping::default(), &lo, &hi) {
+                    Ok(sol) => {
+                        let x = sol.x();
+                        assert!(x.iter().all(|v| (lo[0]..=hi[0]).contains(v)), "{x:?}");
+                    }
+                    Err(PriorityError::NonFiniteSolution { .. }) => errors += 1,
+                    Err(e) => panic!("{kind:?}: {e}"),
+                }
+                let large = stack_with(-1e300);
+                let x = sns
+                    .solve(kind, &large, &Damping::default(), &lo, &hi)
+                    .unwrap()
+                    .x();
+                assert!(x.iter().all(|v| (lo[0]..=hi[0]).contains(v)), "{x:?}");
+            }
+        }
+        assert!(errors > 0);
     }
 
     #[test]

@@ -169,6 +169,14 @@ pub struct Solver {
 /// `1e-10 * max_i ||row_i(A)||` counts as zero.
 pub const RANK_RTOL: f64 = 1e-10;
 
+/// [`PriorityError::NonFiniteSolution`] at the first entry of `x` that is not finite.
+pub(crate) fn finite_solution(x: &[f64]) -> Result<(), PriorityError> {
+    match x.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(index) => Err(PriorityError::NonFiniteSolution { index }),
+    }
+}
+
 impl Solver {
     /// A solver for stacks on `n` variables with up to `max_rows` rows in `max_tasks` tasks;
     /// every buffer is allocated here.
@@ -322,6 +330,9 @@ impl Solver {
             }
         }
         let tpm = kind == SolverKind::Tpm;
+        if !tpm || self.x_on {
+            finite_solution(sol.x.as_slice())?;
+        }
         if tpm && self.f_on {
             crate::tpm::fill_f(&mut self.ws, sol);
         }
