@@ -1093,8 +1093,9 @@ mod tests {
 
     /// Finite rows and targets whose solution overflows (found by the `stack_json` fuzz target:
     /// a bounded solve returned NaN, outside its box): the unbounded solve is an error with each
-    /// solver, and the bounded solve either meets its box or is that error (it is on at least one
-    /// of the cases); the same rows with a target of 1e300 solve.
+    /// solver (and leaves no F of an earlier solve), and the bounded solve either meets its box
+    /// or is that error (it is on at least one of the cases); the same rows with a target of
+    /// 1e300 solve.
     #[test]
     fn a_solution_that_overflows_is_an_error() {
         let stack_with = |b1: f64| {
@@ -1115,12 +1116,17 @@ mod tests {
         let mut errors = 0;
         for kind in [SolverKind::Tpm, SolverKind::SicilianoSlotine] {
             let mut solver = Solver::new(2, 2, 2);
+            solver
+                .solve(kind, &stack_with(1.0), &Damping::none())
+                .unwrap();
             let unbounded = solver.solve(kind, &overflowing, &Damping::none());
             assert_eq!(
                 unbounded.err(),
                 Some(PriorityError::NonFiniteSolution { index: 0 }),
                 "{kind:?}"
             );
+            // Nothing of the failed solve stands: not the good solve's F either.
+            assert!(solver.solution().f().is_none());
             for (lo, hi) in [(-1.0, 1.0), (-0.05, 0.1)] {
                 let (lo, hi) = ([lo; 2], [hi; 2]);
                 let mut sns = SnsSolver::new(2, 2, 2);

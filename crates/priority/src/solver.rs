@@ -330,8 +330,13 @@ impl Solver {
             }
         }
         let tpm = kind == SolverKind::Tpm;
-        if !tpm || self.x_on {
-            finite_solution(sol.x.as_slice())?;
+        if (!tpm || self.x_on)
+            && let Err(e) = finite_solution(sol.x.as_slice())
+        {
+            // Nothing of this solve stands, not even an F of the last one.
+            sol.has_f = false;
+            self.f_pending = false;
+            return Err(e);
         }
         if tpm && self.f_on {
             crate::tpm::fill_f(&mut self.ws, sol);
