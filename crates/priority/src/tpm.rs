@@ -1328,7 +1328,7 @@ mod tests {
                 sol.states.clear();
                 sol.ranks.clear();
                 sol.sigma_known.clear();
-                solve(&st, &damping, cut, &mut generic.ws, sol, true, false, true);
+                solve(&st, &damping, cut, &mut generic.ws, sol, true, false, false);
                 fill_f(&mut generic.ws, sol);
                 assert_eq!(generic.ws.rest, None);
                 let what = format!(
