@@ -307,19 +307,16 @@ impl Solver {
         sol.ranks.clear();
         sol.sigma_known.clear();
         match kind {
-            SolverKind::Tpm => {
-                let deferred = self.deferred;
-                crate::tpm::solve(
-                    stack,
-                    damping,
-                    cut,
-                    &mut self.ws,
-                    sol,
-                    self.x_on,
-                    true,
-                    deferred,
-                )
-            }
+            SolverKind::Tpm => crate::tpm::solve(
+                stack,
+                damping,
+                cut,
+                &mut self.ws,
+                sol,
+                self.x_on,
+                true,
+                self.deferred,
+            ),
             SolverKind::SicilianoSlotine => {
                 crate::ss::solve(stack, damping, cut, &mut self.ws, sol)
             }

@@ -163,16 +163,14 @@ fn resolve_of<const N: usize>(
     let mr = ws.mr;
     for k in starts.windows(2).take_while(|r| r[0] < rows) {
         let (s, mk) = (k[0], k[1] - k[0]);
-        if ws.eliminated {
-            for j in 0..mk {
-                let col = &ws.above[(s + j) * mr..(s + j) * mr + s];
-                ws.t1[j] = b[s + j] - dot(col, &b[..s]);
-            }
+        // The kept G_ik against b, or (deferred) R's blocks against the w formed so far.
+        let (cols, v) = if ws.eliminated {
+            (&ws.above, &b[..s])
         } else {
-            for j in 0..mk {
-                let col = &ws.g[(s + j) * mr..(s + j) * mr + s];
-                ws.t1[j] = b[s + j] - dot(col, &ws.w[..s]);
-            }
+            (&ws.g, &ws.w[..s])
+        };
+        for j in 0..mk {
+            ws.t1[j] = b[s + j] - dot(&cols[(s + j) * mr..(s + j) * mr + s], v);
         }
         if ws.triangular[s] {
             for a in 0..mk {
@@ -1337,26 +1335,19 @@ mod tests {
                 let (c, g) = (closed.solution(), generic.solution());
                 assert_eq!(c.ranks(), g.ranks(), "{what}");
                 assert_eq!(c.states(), g.states(), "{what}");
-                let close = |a: &[f64], e: &[f64], tol: f64, name: &str| {
-                    for (i, (a, e)) in a.iter().zip(e).enumerate() {
-                        assert!(
-                            (a - e).abs() <= tol * e.abs().max(1.0),
-                            "{what}: {name}[{i}] {a} against {e}"
-                        );
-                    }
-                };
-                close(c.x().as_slice(), g.x().as_slice(), 1e-12, "x");
+                close(
+                    c.x().as_slice(),
+                    g.x().as_slice(),
+                    1e-12,
+                    &format!("{what}: x"),
+                );
                 let (fc, fg) = (c.f().unwrap(), g.f().unwrap());
                 assert_eq!(fc.shape(), (m, m));
-                close(
-                    fc.clone_owned().as_slice(),
-                    fg.clone_owned().as_slice(),
-                    1e-12,
-                    "F",
-                );
+                let (fc, fg) = (fc.clone_owned(), fg.clone_owned());
+                close(fc.as_slice(), fg.as_slice(), 1e-12, &format!("{what}: F"));
                 let xc = closed.resolve(&b2, l).to_vec();
                 let xg = generic.resolve(&b2, l).to_vec();
-                close(&xc, &xg, 1e-12, "resolved x");
+                close(&xc, &xg, 1e-12, &format!("{what}: resolved x"));
             }
         }
     }
